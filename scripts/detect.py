@@ -61,7 +61,7 @@ def run_report(name: str, detection: Detection, t: torch.Tensor | None, dt: floa
         "first_alarm": first, "first_alarm_time": time_of(first) if first >= 0 else None,
         "fault": detection.fault,
         "declarations": [dict(d, start_time=time_of(d["start"]), end_time=time_of(d["end"]))
-                         for d in declarations(detection.alarms, list(detection.faults))],
+                         for d in declarations(detection.alarms, list(detection.alarm_names))],
         "not_assessed_patterns": int(detection.not_assessed.sum()),
         "nonfinite_samples": detection.nonfinite.nonzero().flatten().tolist(),
     }
@@ -92,13 +92,14 @@ def analyse(detector: Detector, recording: Recording, dt_rtol: float) -> tuple[d
                                  f"(0 = none, k = {detector.faults}[k-1]); found "
                                  f"{int(run.labels.min())}..{int(run.labels.max())}")
         metrics = run_metrics(pad([d.held_alarms() for d in detections]),
-                              pad([run.labels for run in recording.runs]), n).as_dict()
+                              pad([run.labels for run in recording.runs]), n, len(detector.alarm_names)).as_dict()
     elif any(labelled):
         raise ValueError(f"{recording.source}: only some runs have labels; give all or none")
     report = {
         "detector": {"robot": detector.robot, "dof": detector.dof, "joints": detector.joints,
                      "joint_names": detector.joint_names, "dt": detector.dt, "faults": detector.faults,
-                     "n_consecutive": detector.n_consecutive, "threshold": detector.threshold},
+                     "n_consecutive": detector.n_consecutive, "threshold": detector.threshold,
+                     "unknown_threshold": detector.unknown_threshold, "alarm_names": detector.alarm_names},
         "recording": {"path": recording.source, "format": recording.format, "runs": len(recording.runs),
                       "joint_names": recording.joint_names},
         "runs": [run_report(run.name, d, run.t, detector.dt) for run, d in zip(recording.runs, detections)],

@@ -38,3 +38,12 @@ def assert_clear_of_threshold(scores: torch.Tensor, threshold: float, margin: fl
     gap = float((finite - threshold).abs().min())
     assert gap > margin, (f"a score lies {gap:.1e} from the threshold {threshold}: the test data cannot "
                           "tell the paths apart")
+
+
+def threshold_between(values: torch.Tensor, low: float = 0.6, high: float = 0.95) -> float:
+    """A threshold inside the widest gap between the finite `values` ranked from quantile `low` to
+    `high`: some values lie above it, and none within rounding of it."""
+    v = values[values.isfinite()].flatten().sort().values
+    v = v[int(low * len(v)):int(high * len(v))]
+    i = int((v[1:] - v[:-1]).argmax())
+    return float(v[i] + v[i + 1]) / 2

@@ -58,8 +58,8 @@ class Detection:
     """What `Detector.detect` found in one recording `(T, dof)` or a batch of them `(B, T, dof)`.
 
     scores: `(..., T−1, n_faults)` RBFN outputs per pattern (NaN where not assessed).
-    alarms: `(..., T−1)` int64 per pattern: 0 none, k = fault `faults[k−1]` declared, −1 not
-        assessed.
+    alarms: `(..., T−1)` int64 per pattern: 0 none, k = `alarm_names[k−1]` declared (the faults,
+        then the unknown faults of the unknown-fault rule), −1 not assessed.
     not_assessed: `(..., T−1)` bool, the patterns with alarm −1.
     nonfinite: `(..., T)` bool, the samples holding a NaN/inf value of a monitored joint (θ, θ̇, or
         τ where given).
@@ -67,6 +67,8 @@ class Detection:
         an int, or a `(B,)` int64 tensor for a batch; alarms[..., first_alarm − 1] is the first
         alarm > 0, and `Monitor.step` on sample first_alarm is the first step returning a fault.
     fault: the name of that first declared fault, or None; a list for a batch.
+    novelty: `(..., T−1, n)` |residual input| per monitored joint (feature units; NaN where not
+        assessed), what the unknown-fault rule thresholds.
     """
 
     scores: torch.Tensor
@@ -77,6 +79,8 @@ class Detection:
     fault: str | None | list[str | None]
     faults: tuple[str, ...]
     dt: float
+    novelty: torch.Tensor | None = None
+    alarm_names: tuple[str, ...] = ()
 
     def held_alarms(self) -> torch.Tensor:
         """`alarms` with each not-assessed pattern given the previous pattern's decision (0 before
@@ -171,19 +175,30 @@ class Detector(nn.Module):
 
     def scores(self, q: object, qd: object, tau: object) -> torch.Tensor:
         """RBFN outputs `(..., T−1, n_faults)` float64; NaN rows where not assessed."""
-        return self._scores(*self._inputs(q, qd, tau))
+        return self._evaluate(*self._inputs(q, qd, tau))[0]
 
-    def _scores(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+    def _evaluate(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Scores `(..., T−1, K)` and novelty `(..., T−1, n)` (|residual input|), NaN where not assessed."""
         fm = self.residual.feature_map(self.feature_scale)
         V, finite = self.residual.pattern_vectors(fm, q, qd, tau)
         s = batch_scores(fold_head(fm, self.rbfn), V).reshape(*finite.shape, -1)
-        assessed = finite & torch.isfinite(s).all(-1)
-        return s.masked_fill_(~assessed.unsqueeze(-1), math.nan)
+        n = len(self.joints)
+        novelty = torch.addmm(fm.m0[:n], V, fm.M[:n].T).abs_().reshape(*finite.shape, n)
+        assessed = (finite & torch.isfinite(s).all(-1)).unsqueeze(-1)
+        return s.masked_fill_(~assessed, math.nan), novelty.masked_fill_(~assessed, math.nan)
 
-    def alarms(self, scores: torch.Tensor) -> torch.Tensor:
-        """The decision rule on scores `(..., T, n_faults)`: 0 = none, k = fault k declared,
-        −1 where a score row is not finite (not assessed; the run lengths skip it)."""
-        return decide(scores, self.n_consecutive, self.threshold, valid=torch.isfinite(scores).all(-1))
+    def alarms(self, scores: torch.Tensor, novelty: torch.Tensor | None = None) -> torch.Tensor:
+        """The decision rule on scores `(..., T, n_faults)` (and, with the unknown-fault rule, the
+        novelty `(..., T, n)` of `detect`): 0 = none, k = `alarm_names[k − 1]` declared, −1 where a
+        score row is not finite (not assessed; the run lengths skip it)."""
+        return decide(scores, self.n_consecutive, self.threshold, valid=torch.isfinite(scores).all(-1),
+                      novelty=novelty, unknown_threshold=self.unknown_threshold)
+
+    @property
+    def alarm_names(self) -> list[str]:
+        """The name of every alarm code k >= 1 (index k − 1): the faults, then (with the
+        unknown-fault rule) `unknown_joint<j>` for each monitored joint j."""
+        return list(self.spec.alarm_names)
 
     def detect(self, q: object, qd: object, tau: object, *, t: object | None = None,
                dt: float | None = None, joint_names: Sequence[str] | None = None,
@@ -204,18 +219,19 @@ class Detector(nn.Module):
             warnings.warn(f"recording has {q.shape[-2] - 1} pattern(s), fewer than the "
                           f"{self.n_consecutive} consecutive outputs the rule needs: no alarm is possible",
                           RuntimeWarning, stacklevel=2)
-        s = self._scores(q, qd, tau)
-        alarms = self.alarms(s)
+        s, novelty = self._evaluate(q, qd, tau)
+        alarms = self.alarms(s, novelty)
         nonfinite = _nonfinite_samples(self.joints, q, qd, tau)
         fired = alarms > 0
         first = torch.where(fired.any(-1), fired.int().argmax(-1) + 1, -1)
         codes = alarms.gather(-1, (first - 1).clamp_min(0).unsqueeze(-1)).squeeze(-1)
-        names = [self.faults[k - 1] if f > 0 else None for f, k in zip(first.reshape(-1).tolist(),
+        names = [self.alarm_names[k - 1] if f > 0 else None for f, k in zip(first.reshape(-1).tolist(),
                                                                        codes.reshape(-1).tolist())]
         batched = q.dim() == 3
         return Detection(scores=s, alarms=alarms, not_assessed=alarms == NOT_ASSESSED, nonfinite=nonfinite,
                          first_alarm=first if batched else int(first), fault=names if batched else names[0],
-                         faults=tuple(self.faults), dt=self.dt)
+                         faults=tuple(self.faults), dt=self.dt, novelty=novelty,
+                         alarm_names=tuple(self.alarm_names))
 
     def check_recording(self, *, t: object | None = None, dt: float | None = None,
                         joint_names: Sequence[str] | None = None, samples: int | None = None,
@@ -249,14 +265,14 @@ class Detector(nn.Module):
         fm = self.residual.feature_map(self.feature_scale)
         if isinstance(self.residual, MLPResidual):
             return StepProgram(fm, fold_head(fm, self.rbfn), self.spec)
-        return ResidualStepProgram(self.residual.stream(), fold_head(fm, self.rbfn), self.spec)
+        return ResidualStepProgram(self.residual.stream(), fm, fold_head(fm, self.rbfn), self.spec)
 
     def monitor(self, *, dt: float | None = None, joint_names: Sequence[str] | None = None,
                 dt_rtol: float = DT_RTOL) -> Monitor:
         """A `Monitor` (one sample per `step`), checking the stream's period and joint order if given.
         It is a snapshot: later changes to this detector's weights do not reach it."""
         self.check_recording(dt=dt, joint_names=joint_names, dt_rtol=dt_rtol)
-        return Monitor(self.step_program(), self.faults)
+        return Monitor(self.step_program(), self.alarm_names)
 
     def export(self, path: str | os.PathLike) -> Path:
         """Write the monitor's step as a TorchScript program, loadable by `torch.jit.load` without fdi.
@@ -280,6 +296,7 @@ class Detector(nn.Module):
 
     def _export_meta(self) -> dict:
         return {"format": "fdi-monitor-program", "version": VERSION, **self.spec.to_dict(),
+                "alarm_names": self.alarm_names,
                 "residual": self.residual.kind, "not_assessed": NOT_ASSESSED}
 
     # ----------------------------------------------------------------------------- file

@@ -1,7 +1,8 @@
 """`Monitor`: the detector one sample at a time, for a control loop.
 
 `step(q, qd, tau)` takes the sample of all joints (numpy arrays, torch tensors or sequences of
-numbers) and returns an int: 0 = no fault declared, k = fault `faults[k−1]` declared,
+numbers) and returns an int: 0 = no fault declared, k = fault `faults[k−1]` declared (the
+detector's `alarm_names`: its faults, then the unknown faults of the unknown-fault rule),
 `Monitor.NOT_ASSESSED` (−1) = this sample's pattern could not be assessed. Step s (s = 0, 1, ...)
 decides pattern s−1 of `Detector.detect` on the same sequence, with the same result; step 0 has
 no previous sample and returns 0.
@@ -101,7 +102,8 @@ class Monitor:
 
     @property
     def run_lengths(self) -> tuple[int, ...]:
-        """Current run length of each output above the threshold."""
+        """Current run length of each output above the threshold (then, with the unknown-fault
+        rule, of each monitored joint's novelty above the unknown threshold)."""
         return tuple(self._program.run_lengths)
 
     def __repr__(self) -> str:

@@ -104,6 +104,7 @@ class StepProgram(nn.Module):
     layer_out: list[torch.Tensor]
     state: list[int]
     run_lengths: list[int]
+    no_novelty: list[float]
 
     def __init__(self, fm: FeatureMap, head: Head, spec: DetectorSpec) -> None:
         super().__init__()
@@ -139,7 +140,13 @@ class StepProgram(nn.Module):
         self.z = torch.zeros(m, dtype=DTYPE)
         self.scores = torch.full((K,), math.nan, dtype=DTYPE)
         self.state = [0, 0, 0, 0, 0]
-        self.run_lengths = [0] * K
+        # the unknown-fault rule: novelty = |residual inputs| = |M[:n]·V + m0[:n]|, n more run lengths
+        self.unknown = spec.unknown_threshold is not None
+        self.unknown_threshold = math.inf if spec.unknown_threshold is None else spec.unknown_threshold
+        self.N, self.n0 = fm.M[:n].contiguous(), fm.m0[:n].clone()
+        self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
+        self.no_novelty = []
+        self.run_lengths = [0] * (K + (n if self.unknown else 0))
 
     @torch.jit.export
     def reset(self) -> None:
@@ -149,6 +156,7 @@ class StepProgram(nn.Module):
         for k in range(len(self.run_lengths)):
             self.run_lengths[k] = 0
         self.scores.fill_(math.nan)
+        self.novelty.fill_(math.nan)
 
     @torch.jit.export
     def score(self, c: int) -> list[float]:
@@ -167,6 +175,12 @@ class StepProgram(nn.Module):
             self.z.exp_()
         torch.addmv(self.offset, self.weights_t, self.z, out=self.scores)
         return self.scores.tolist()
+
+    @torch.jit.export
+    def novelty_of(self, c: int) -> list[float]:
+        """|residual inputs| of the pattern held in V[c] (into `novelty`): the unknown-fault rule's."""
+        torch.addmv(self.n0, self.N, self.rows[c], out=self.novelty)
+        return self.novelty.abs_().tolist()
 
     @torch.jit.export
     def advance(self, sample_ok: bool, qd_ok: bool) -> int:
@@ -189,9 +203,12 @@ class StepProgram(nn.Module):
             for s in scores:
                 finite = finite and math.isfinite(s)
             if finite:
-                return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold)
+                novelty = self.novelty_of(c) if self.unknown else self.no_novelty
+                return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
+                                     novelty, self.unknown_threshold)
         state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
+        self.novelty.fill_(math.nan)
         return self.NOT_ASSESSED
 
     def _sample(self, name: str, x: torch.Tensor) -> torch.Tensor:
@@ -221,20 +238,25 @@ class ResidualStepProgram:
     PARITY, PREVIOUS_OK, STARTED, SAMPLES, UNASSESSED = StepProgram.PARITY, StepProgram.PREVIOUS_OK, \
         StepProgram.STARTED, StepProgram.SAMPLES, StepProgram.UNASSESSED
 
-    def __init__(self, stream, head: Head, spec: DetectorSpec) -> None:
+    def __init__(self, stream, fm: FeatureMap, head: Head, spec: DetectorSpec) -> None:
         self.stream, self.head = stream, head
         self.dof, self.joints, self.robot = spec.dof, list(spec.joints), spec.robot
         self.n_consecutive, self.threshold = spec.n_consecutive, spec.threshold
         self.joint_index = torch.tensor(self.joints, dtype=torch.long)
-        self.scores = torch.full((head.offset.shape[0],), math.nan, dtype=DTYPE)
+        n, K = len(self.joints), head.offset.shape[0]
+        self.unknown_threshold = spec.unknown_threshold
+        self.N, self.n0 = fm.M[:n], fm.m0[:n]
+        self.scores = torch.full((K,), math.nan, dtype=DTYPE)
+        self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.state = [0, 0, 0, 0, 0]
-        self.run_lengths = [0] * head.offset.shape[0]
+        self.run_lengths = [0] * (K + (0 if self.unknown_threshold is None else n))
 
     def reset(self) -> None:
         self.stream.reset()
         self.state = [0, 0, 0, 0, 0]
         self.run_lengths = [0] * len(self.run_lengths)
         self.scores.fill_(math.nan)
+        self.novelty.fill_(math.nan)
 
     def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> int:
         """One sample (all `dof` joints, float64) → 0 none, k fault k, −1 not assessed."""
@@ -246,7 +268,13 @@ class ResidualStepProgram:
         scores = batch_scores(self.head, V)[0]
         if bool(torch.isfinite(scores).all()):
             self.scores.copy_(scores)
-            return step_decision(scores.tolist(), self.run_lengths, self.n_consecutive, self.threshold)
+            novelty: list[float] = []
+            if self.unknown_threshold is not None:
+                torch.addmv(self.n0, self.N, V[0], out=self.novelty)
+                novelty = self.novelty.abs_().tolist()
+            return step_decision(scores.tolist(), self.run_lengths, self.n_consecutive, self.threshold,
+                                 novelty, math.inf if self.unknown_threshold is None else self.unknown_threshold)
         self.state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
+        self.novelty.fill_(math.nan)
         return self.NOT_ASSESSED

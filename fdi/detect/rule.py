@@ -6,6 +6,12 @@ one-sample-at-a-time `Monitor` give the same decisions by construction (`step_ru
 Declarations do not latch: `alarms[t] = k` while output k's current run is at least N long, which
 lets metrics tell a declaration's onset from its continuation.
 
+Unknown faults: with an `unknown_threshold`, each monitored joint also has a novelty value per
+pattern (its residual input's magnitude, `|residual / feature_scale|`). While no catalogue output
+is declared, joint i whose novelty has stayed above the unknown threshold for N patterns is
+declared an unknown fault at that joint, code `n_faults + 1 + i` (largest novelty first), so that
+an RBFN whose outputs are near zero away from its training data cannot hide a large residual.
+
 Patterns that could not be assessed (a non-finite input, see `fdi.detect.detector`) are given as
 `valid = False`: they leave every run length as it was (neither advance nor reset) and their alarm
 is `NOT_ASSESSED` (−1). The N consecutive outputs are thus counted over the assessed patterns.
@@ -43,44 +49,67 @@ def step_run_lengths(run_lengths: torch.Tensor, scores: torch.Tensor, threshold:
     return torch.where(scores > threshold, run_lengths + 1, 0)
 
 
-def step_decision(scores: list[float], run_lengths: list[int], n_consecutive: int,
+def _step_outputs(values: list[float], run_lengths: list[int], first: int, n_consecutive: int,
                   threshold: float) -> int:
-    """`step_run_lengths` then `choose_alarm` for one assessed sample on Python numbers, updating
-    `run_lengths` in place; returns the alarm code. TorchScript-compatible (the export uses it)."""
+    """The recurrence on run_lengths[first:first + len(values)]; the (1-based) output declared."""
     alarm = 0
     best = 0.0
-    for k in range(len(scores)):
-        score = scores[k]
-        run = run_lengths[k] + 1 if score > threshold else 0
-        run_lengths[k] = run
-        if run >= n_consecutive and (alarm == 0 or score > best):
+    for k in range(len(values)):
+        value = values[k]
+        run = run_lengths[first + k] + 1 if value > threshold else 0
+        run_lengths[first + k] = run
+        if run >= n_consecutive and (alarm == 0 or value > best):
             alarm = k + 1
-            best = score
+            best = value
     return alarm
 
 
-def decide(scores: torch.Tensor, n_consecutive: int, threshold: float = 0.5,
-           valid: torch.Tensor | None = None) -> torch.Tensor:
-    """Alarms `(..., T)` int64 from classifier outputs `(..., T, K)` under the N-consecutive rule.
+def step_decision(scores: list[float], run_lengths: list[int], n_consecutive: int, threshold: float,
+                  novelty: list[float], unknown_threshold: float) -> int:
+    """`decide` for one assessed sample on Python numbers, updating `run_lengths` (the K outputs',
+    then the len(novelty) joints') in place; returns the alarm code. `novelty` is empty without
+    the unknown-fault rule. TorchScript-compatible (the export uses it)."""
+    alarm = _step_outputs(scores, run_lengths, 0, n_consecutive, threshold)
+    unknown = _step_outputs(novelty, run_lengths, len(scores), n_consecutive, unknown_threshold)
+    if alarm == 0 and unknown > 0:
+        alarm = len(scores) + unknown
+    return alarm
 
-    `valid` `(..., T)` bool marks the assessed patterns; the others get `NOT_ASSESSED` and leave the
-    run lengths unchanged. Without it every pattern counts (a NaN output resets its run).
-    """
-    check_rule(n_consecutive, threshold)
-    check_trailing_shape("scores", scores, (None, None))
-    above = scores > threshold
-    t = torch.arange(scores.shape[-2], device=scores.device).unsqueeze(-1)
+
+def run_lengths(above: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+    """Run length `(..., T, K)` of each output above its threshold (`above`, bool) at each pattern,
+    counted over the `valid` `(..., T)` patterns (all without it)."""
+    t = torch.arange(above.shape[-2], device=above.device).unsqueeze(-1)
     if valid is None:
         # Run length at t = t - (last index <= t where the output was not above threshold).
-        last_below = torch.where(above, -1, t.expand_as(above)).cummax(dim=-2).values
-        return choose_alarm(t - last_below, scores, n_consecutive)
-    if valid.shape != scores.shape[:-1]:
-        raise ValueError(f"valid: expected shape {tuple(scores.shape[:-1])} (scores without the "
-                         f"output dimension), got {tuple(valid.shape)}")
+        return t - torch.where(above, -1, t.expand_as(above)).cummax(dim=-2).values
     assessed = valid.unsqueeze(-1)
     # Run length at t = assessed highs since the last assessed low at or before t.
     highs = (above & assessed).cumsum(dim=-2)
     last_low = torch.where(~above & assessed, t, -1).cummax(dim=-2).values
-    highs_then = torch.where(last_low >= 0, highs.gather(-2, last_low.clamp_min(0)), 0)
-    alarms = choose_alarm(highs - highs_then, scores, n_consecutive)
-    return torch.where(valid, alarms, NOT_ASSESSED)
+    return highs - torch.where(last_low >= 0, highs.gather(-2, last_low.clamp_min(0)), 0)
+
+
+def decide(scores: torch.Tensor, n_consecutive: int, threshold: float = 0.5,
+           valid: torch.Tensor | None = None, novelty: torch.Tensor | None = None,
+           unknown_threshold: float | None = None) -> torch.Tensor:
+    """Alarms `(..., T)` int64 from classifier outputs `(..., T, K)` under the N-consecutive rule.
+
+    `valid` `(..., T)` bool marks the assessed patterns; the others get `NOT_ASSESSED` and leave the
+    run lengths unchanged. Without it every pattern counts (a NaN output resets its run).
+    `novelty` `(..., T, n)` and `unknown_threshold`: the unknown-fault rule (module docstring),
+    codes K + 1 .. K + n.
+    """
+    check_rule(n_consecutive, threshold)
+    check_trailing_shape("scores", scores, (None, None))
+    if valid is not None and valid.shape != scores.shape[:-1]:
+        raise ValueError(f"valid: expected shape {tuple(scores.shape[:-1])} (scores without the "
+                         f"output dimension), got {tuple(valid.shape)}")
+    alarms = choose_alarm(run_lengths(scores > threshold, valid), scores, n_consecutive)
+    if unknown_threshold is not None:
+        if novelty is None or novelty.shape[:-1] != scores.shape[:-1]:
+            raise ValueError(f"novelty: expected shape {tuple(scores.shape[:-1])} + (joints,) with an "
+                             f"unknown_threshold, got {None if novelty is None else tuple(novelty.shape)}")
+        unknown = choose_alarm(run_lengths(novelty > unknown_threshold, valid), novelty, n_consecutive)
+        alarms = torch.where((alarms == 0) & (unknown > 0), unknown + scores.shape[-1], alarms)
+    return alarms if valid is None else torch.where(valid, alarms, NOT_ASSESSED)

@@ -8,7 +8,9 @@ from dataclasses import asdict, dataclass
 from fdi.detect.rule import check_rule
 from fdi.validation import finite_number, integer
 
-FIELDS = ("robot", "dof", "joints", "joint_names", "dt", "faults", "n_consecutive", "threshold")
+FIELDS = ("robot", "dof", "joints", "joint_names", "dt", "faults", "n_consecutive", "threshold",
+          "unknown_threshold")
+OPTIONAL = {"joint_names": None, "unknown_threshold": None}  # absent from older files
 
 
 @dataclass(frozen=True)
@@ -16,7 +18,10 @@ class DetectorSpec:
     """robot: a name (a bundled robot's or the run's); dof: joints per sample; joints: the monitored
     ones (0-based, distinct); joint_names: all `dof` names in column order, or None if unknown;
     dt: sample period (s); faults: names of the classifier's outputs; n_consecutive, threshold:
-    the rule (a fault is declared after N consecutive outputs above the threshold)."""
+    the rule (a fault is declared after N consecutive outputs above the threshold);
+    unknown_threshold: None, or the residual input magnitude (feature units, |residual /
+    feature_scale|) above which N consecutive patterns declare an unknown fault at that joint
+    (`fdi.detect.rule`), named `unknown_names`."""
 
     robot: str
     dof: int
@@ -26,6 +31,7 @@ class DetectorSpec:
     n_consecutive: int
     threshold: float = 0.5
     joint_names: tuple[str, ...] | None = None
+    unknown_threshold: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, str) or not self.robot:
@@ -42,11 +48,25 @@ class DetectorSpec:
             raise ValueError(f"Detector: fault names must be distinct non-empty strings, got {list(self.faults)}")
         check_rule(self.n_consecutive, self.threshold)
         set_(self, "threshold", float(self.threshold))
+        if self.unknown_threshold is not None:
+            set_(self, "unknown_threshold", finite_number("Detector: unknown_threshold", self.unknown_threshold,
+                                                          above=0.0))
         if self.joint_names is not None:
             names = tuple(str(n) for n in self.joint_names)
             if len(names) != self.dof or len(set(names)) != self.dof:
                 raise ValueError(f"Detector: joint_names must be {self.dof} distinct names, got {list(names)}")
             set_(self, "joint_names", names)
+
+    @property
+    def unknown_names(self) -> tuple[str, ...]:
+        """Names of the unknown-fault declarations (codes n_faults + 1 ...): one per monitored
+        joint with the unknown-fault rule, none without."""
+        return () if self.unknown_threshold is None else tuple(f"unknown_joint{j}" for j in self.joints)
+
+    @property
+    def alarm_names(self) -> tuple[str, ...]:
+        """The name of every alarm code k >= 1 (index k − 1): the faults, then the unknown ones."""
+        return self.faults + self.unknown_names
 
     def to_dict(self) -> dict:
         """Plain data (lists, numbers, strings) for files and the export's metadata."""
@@ -58,5 +78,5 @@ class DetectorSpec:
     @classmethod
     def from_dict(cls, data: dict) -> "DetectorSpec":
         """The spec of `to_dict`'s dictionary (or of any dictionary holding its fields)."""
-        return cls(**{name: data.get(name) if name == "joint_names" else data[name] for name in FIELDS})
+        return cls(**{name: data.get(name, OPTIONAL[name]) if name in OPTIONAL else data[name] for name in FIELDS})
 

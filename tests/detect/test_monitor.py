@@ -1,13 +1,15 @@
 import tracemalloc
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
+from fdi.detect.detector import Detector
 from fdi.detect.monitor import Monitor
 from fdi.detect.rule import NOT_ASSESSED
 from fdi.testing.synthetic import synthetic_detector, synthetic_recording
-from tests.tolerances import ROUNDING, assert_clear_of_threshold
+from tests.tolerances import ROUNDING, assert_clear_of_threshold, threshold_between
 
 
 def stream(monitor, q, qd, tau, convert=lambda x: x):
@@ -37,6 +39,25 @@ def test_monitor_agrees_with_detect_sample_by_sample(detector, recording, conver
         first = next((s for s, c in enumerate([0] + codes) if c > 0), -1)
         assert first == int(batch.first_alarm[b])  # first_alarm: the step that first returns a fault
         assert monitor.samples == q.shape[1]
+
+
+def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detector, recording, tmp_path):
+    novelty = detector.detect(recording["q"], recording["qd"], recording["tau"]).novelty
+    d = Detector(detector.residual, detector.rbfn, detector.feature_scale,
+                 replace(detector.spec, unknown_threshold=threshold_between(novelty, 0.3, 0.6)))
+    batch = d.detect(recording["q"], recording["qd"], recording["tau"])
+    assert_clear_of_threshold(batch.scores, d.threshold)
+    assert_clear_of_threshold(batch.novelty, d.unknown_threshold)
+    assert bool((batch.alarms > len(d.faults)).any())  # the rule fires somewhere
+    assert d.alarm_names == [*d.faults, "unknown_joint0", "unknown_joint2"]
+    exported = torch.jit.load(d.export(tmp_path / "monitor.pt"))
+    monitor = d.monitor()
+    for b in range(recording["q"].shape[0]):
+        q, qd, tau = (recording[k][b] for k in ("q", "qd", "tau"))
+        codes, _ = stream(monitor, q, qd, tau)
+        assert codes == batch.alarms[b].tolist()
+        exported.reset()
+        assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
 
 
 def test_monitor_contiguous_joints_and_float32_mlp():

@@ -86,5 +86,28 @@ def test_step_decision_is_the_recurrence_on_python_numbers():
     for t in range(200):
         runs_t = step_run_lengths(runs_t, scores[t], 0.5)
         expected = int(choose_alarm(runs_t, scores[t], 2))
-        assert step_decision(scores[t].tolist(), runs_py, 2, 0.5) == expected
+        assert step_decision(scores[t].tolist(), runs_py, 2, 0.5, [], float("inf")) == expected
         assert runs_py == runs_t.tolist()
+
+
+def test_unknown_fault_rule_declares_the_joint_with_the_largest_residual():
+    scores = scores_from("......11111")  # the RBFN sees nothing until pattern 6
+    novelty = torch.tensor([[0.5, 0.2]] * 2 + [[3.0, 5.0]] * 4 + [[0.1, 4.0]] * 5, dtype=torch.float64)
+    alarms = decide(scores, 3, novelty=novelty, unknown_threshold=2.0).tolist()
+    # joint 1 (code K + 2 = 4) once its novelty has been above 2 for 3 patterns; joint 0's run ends
+    # at pattern 6; the catalogue's declaration takes precedence once output 1 is ready (pattern 8)
+    assert alarms == [0, 0, 0, 0, 4, 4, 4, 4, 1, 1, 1]
+    assert decide(scores, 3).tolist() == [0] * 8 + [1] * 3  # without the rule
+    with pytest.raises(ValueError, match="novelty: expected shape"):
+        decide(scores, 3, novelty=novelty[:5], unknown_threshold=2.0)
+
+
+def test_step_decision_with_novelty_is_the_batched_rule():
+    g = torch.Generator().manual_seed(3)
+    scores = torch.rand(300, 2, generator=g, dtype=torch.float64) * 0.7
+    novelty = torch.rand(300, 3, generator=g, dtype=torch.float64) * 3
+    batched = decide(scores, 2, novelty=novelty, unknown_threshold=1.5)
+    assert bool((batched > 2).any()) and bool(((batched == 1) | (batched == 2)).any())  # both kinds occur
+    runs = [0] * 5
+    stepped = [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist(), 1.5) for t in range(300)]
+    assert stepped == batched.tolist()

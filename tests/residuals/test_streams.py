@@ -10,7 +10,7 @@ import torch
 from fdi import residuals, robots, sim
 from fdi.detect.detector import Detector
 from fdi.rbf import fit
-from tests.tolerances import ROUNDING, assert_clear_of_threshold
+from tests.tolerances import ROUNDING, assert_clear_of_threshold, threshold_between
 
 # the stream runs the batched code on one pattern at a time (other kernels): scores agree to rounding
 TOL = dict(rtol=0, atol=ROUNDING)
@@ -26,8 +26,9 @@ def runs():
                             faults=[None, sim.LockedJoint(1, start=30), sim.TorqueBias(0, start=20, bias=3.0)])
 
 
+@pytest.mark.parametrize("unknown", [False, True], ids=["catalogue", "unknown_rule"])
 @pytest.mark.parametrize("kind", ["model", "momentum"])
-def test_monitor_matches_detect(kind, runs):
+def test_monitor_matches_detect(kind, unknown, runs):
     arm = robots.load("twolink")
     generator = (residuals.ModelResidual([0, 1], arm, dt=0.01) if kind == "model"
                  else residuals.MomentumResidual([0, 1], arm, dt=0.01, gain=30.0))
@@ -36,14 +37,20 @@ def test_monitor_matches_detect(kind, runs):
     labels = runs.labels.reshape(-1)
     keep = torch.isfinite(X).all(-1)
     Y = torch.nn.functional.one_hot(labels, 3)[:, 1:].double()
+    if unknown:  # the torque bias as a fault outside what the RBFN learned: the rule must catch it
+        Y[:, 1] = 0.0
     radii = X[keep].std(0)
     rbfn = fit(X[keep], Y[keep], radii, method="grr", centers=X[keep][::7])
     detector = Detector(generator, rbfn, scale, robot="twolink", dof=2, joints=[0, 1], dt=0.01,
-                        faults=list(runs.fault_names[1:]), n_consecutive=2)
+                        faults=list(runs.fault_names[1:]), n_consecutive=2,
+                        unknown_threshold=threshold_between(X[keep][:, :2].abs(), 0.8, 0.95) if unknown else None)
     q, qd, tau = runs.q.clone(), runs.qd.clone(), runs.tau.clone()
     qd[2, 40, 0] = math.nan  # a dropped sample: two patterns not assessed, then the stream goes on
     batch = detector.detect(q, qd, tau)
     assert_clear_of_threshold(batch.scores, detector.threshold)  # so the two paths decide alike
+    if unknown:
+        assert_clear_of_threshold(batch.novelty, detector.unknown_threshold)
+        assert bool((batch.alarms > 2).any())
     for b in range(3):
         monitor = detector.monitor()
         codes, scores = [], []
