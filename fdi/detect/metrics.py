@@ -46,14 +46,18 @@ class RunMetrics:
         return asdict(self)
 
 
-def run_metrics(alarms: torch.Tensor, labels: torch.Tensor, n_faults: int) -> RunMetrics:
-    """Metrics over runs from alarms and labels, both `(R, T)` integer tensors."""
+def run_metrics(alarms: torch.Tensor, labels: torch.Tensor, n_faults: int, n_alarms: int | None = None) -> RunMetrics:
+    """Metrics over runs from alarms and labels, both `(R, T)` integer tensors; labels in
+    0..n_faults, alarms in 0..n_alarms (default n_faults; more for a detector's unknown-fault
+    declarations, which count as declarations of another class: `confusion` has n_alarms + 1
+    columns)."""
     if alarms.shape != labels.shape or alarms.dim() != 2:
         raise ValueError(f"alarms and labels must both be (runs, samples); got {tuple(alarms.shape)} "
                          f"and {tuple(labels.shape)}")
-    for name, x in (("alarms", alarms), ("labels", labels)):
-        if x.numel() and (x.min() < 0 or x.max() > n_faults):
-            raise ValueError(f"{name} must lie in 0..{n_faults}, found {int(x.min())}..{int(x.max())}")
+    n_alarms = n_faults if n_alarms is None else n_alarms
+    for name, x, top in (("alarms", alarms, n_alarms), ("labels", labels, n_faults)):
+        if x.numel() and (x.min() < 0 or x.max() > top):
+            raise ValueError(f"{name} must lie in 0..{top}, found {int(x.min())}..{int(x.max())}")
     previous = torch.nn.functional.pad(alarms[:, :-1], (1, 0))
     onset = (alarms != 0) & (alarms != previous)
     false_alarm = (onset & (labels == 0)).any(1)
@@ -71,7 +75,7 @@ def run_metrics(alarms: torch.Tensor, labels: torch.Tensor, n_faults: int) -> Ru
     t = torch.arange(labels.shape[1])
 
     delays = []
-    confusion = torch.zeros(n_faults + 1, n_faults + 1, dtype=torch.long)
+    confusion = torch.zeros(n_faults + 1, n_alarms + 1, dtype=torch.long)
     for r in range(labels.shape[0]):
         window = active[r] if faulty[r] else torch.ones_like(active[r])
         declared = alarms[r][window & (alarms[r] != 0)]
@@ -97,6 +101,9 @@ def run_metrics(alarms: torch.Tensor, labels: torch.Tensor, n_faults: int) -> Ru
 class OperationMetrics:
     """See `operation_metrics`. Delays in samples and in milliseconds; rates None without runs."""
 
+    runs: int
+    false_alarm_runs: int
+    false_alarm_rate: float | None
     fault_free_hours: float
     false_alarm_events: int
     false_alarms_per_hour: float | None
@@ -108,6 +115,8 @@ class OperationMetrics:
     catalogue_runs: int
     missed_any: int
     missed_any_rate: float | None
+    misisolated: int
+    misisolated_rate: float | None
     isolation_accuracy: list[float | None]
     unknown_runs: int
     unknown_detected: int
@@ -130,13 +139,16 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     (`fdi.sim.Runs.changes_motion()`); default all faulty runs. Definitions:
 
     - fault-free time: the intervals before each run's fault onset (all of a fault-free run), × dt;
-      false_alarm_events: declaration onsets (see `run_metrics`) in it; per hour of it.
+      false_alarm_events: declaration onsets (see `run_metrics`) in it; per hour of it;
+      false_alarm_runs: runs with at least one, over all runs (false_alarm_rate).
     - catalogue_runs: runs of a catalogue class whose fault changes the motion; missed_any: those
       with no declaration of any fault while it acts (a wrong class is a misisolation, not a miss).
     - delay: from the fault's first active sample to its first correct declaration, catalogue runs;
       median and p95 linearly interpolated (numpy's default percentile).
-    - isolation_accuracy[k − 1]: catalogue runs of class k whose first declaration while the fault
-      acts is k, over the catalogue runs of class k (None without any).
+    - isolation: the first declaration of a catalogue class while the fault acts (an unknown-fault
+      declaration before it neither isolates nor misisolates); isolation_accuracy[k − 1]: catalogue
+      runs of class k where it is k, over the catalogue runs of class k (None without any);
+      misisolated: catalogue runs where it is another class, over the catalogue runs.
     - unknown_detection_rate: runs of a class outside the catalogue, fault changing the motion,
       with a declaration of any fault while it acts.
     - auc: ROC AUC of the fault score, fault-free-time patterns against patterns where a fault that
@@ -179,13 +191,16 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     correct = active & (alarms == labels)
     delays = torch.tensor([float(t[correct[r]][0] - onset[r]) for r in range(R) if catalogue[r] and correct[r].any()],
                           dtype=torch.float64)
-    first = torch.where(active & (alarms != 0), t, T).min(1).values
+    isolating = active & (alarms >= 1) & (alarms <= n_catalogue)
+    first = torch.where(isolating, t, T).min(1).values
     first_class = alarms.gather(1, first.clamp_max(T - 1)[:, None])[:, 0] if T else true_class
     isolation = []
     for k in range(1, n_catalogue + 1):
         runs_k = catalogue & (true_class == k)
         n = int(runs_k.sum())
         isolation.append(int((runs_k & (first < T) & (first_class == k)).sum()) / n if n else None)
+    misisolated = int((catalogue & (first < T) & (first_class != true_class)).sum())
+    false_alarm_runs = int((declaration & fault_free).any(1).sum())
 
     auc = None
     if scores is not None:
@@ -206,12 +221,14 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     median, p95 = quantile(0.5), quantile(0.95)
     missed = int((catalogue & ~declared).sum())
     return OperationMetrics(
+        runs=R, false_alarm_runs=false_alarm_runs, false_alarm_rate=share(false_alarm_runs, R),
         fault_free_hours=hours, false_alarm_events=events, false_alarms_per_hour=events / hours if hours else None,
         delay_median_samples=median, delay_p95_samples=p95,
         delay_median_ms=None if median is None else median * dt * 1000,
         delay_p95_ms=None if p95 is None else p95 * dt * 1000,
         unchanged_runs=int((faulty & ~changed).sum()), catalogue_runs=int(catalogue.sum()),
-        missed_any=missed, missed_any_rate=share(missed, int(catalogue.sum())), isolation_accuracy=isolation,
+        missed_any=missed, missed_any_rate=share(missed, int(catalogue.sum())), misisolated=misisolated,
+        misisolated_rate=share(misisolated, int(catalogue.sum())), isolation_accuracy=isolation,
         unknown_runs=int(unknown.sum()), unknown_detected=int((unknown & declared).sum()),
         unknown_detection_rate=share(int((unknown & declared).sum()), int(unknown.sum())), auc=auc)
 

@@ -102,6 +102,14 @@ def test_operation_metrics_hand_computed():
     assert m.isolation_accuracy == [pytest.approx(1 / 2), pytest.approx(1 / 2)]
     assert (m.unknown_runs, m.unknown_detected, m.unknown_detection_rate) == (2, 1, 0.5)
     assert m.auc is None
+    assert (m.runs, m.false_alarm_runs, m.false_alarm_rate) == (8, 1, 1 / 8)
+    assert (m.misisolated, m.misisolated_rate) == (1, 1 / 4)
+
+
+def test_an_unknown_declaration_before_the_right_class_is_not_a_misisolation():
+    m = operation_metrics(runs("00911", "00999"), runs("00111", "00111"), 0.01, n_catalogue=1)
+    assert (m.missed_any, m.misisolated, m.isolation_accuracy) == (0, 0, [0.5])
+    assert m.delay_median_samples == 1  # to the first correct declaration
 
 
 def test_operation_metrics_defaults_and_empty_cases():
