@@ -27,8 +27,9 @@ logger:
                    # a reused unfinished run directory has its old events there removed
 
 # What the app returns, the number a sweeper minimises (conf/hparams_search): Σ weight × term, terms
-# from fdi.sweep.objective.OBJECTIVE_TERMS. delay_fraction = mean detection delay / decisions per test run,
-# 1 if no fault is detected: a delay 10 % of a run longer costs as much as 1 % more false alarms.
+# from fdi.sweep.objective.OBJECTIVE_TERMS, on the validation split (evaluation.validation).
+# delay_fraction = detection delay / decisions per run, 1 if no fault is detected: a delay 10 % of a
+# run longer costs as much as 1 % more false alarms.
 objective:
   false_alarm_rate: 1.0
   missed_rate: 1.0
@@ -43,4 +44,18 @@ on_job_failure: nan
 resume: false
 
 detector:
-  threshold: 0.5   # an output above it counts towards the N-consecutive rule
+  threshold: 0.5   # an output above it counts towards the N-consecutive rule (calibrated: the lowest allowed)
+  calibration:     # thresholds from the validation split's fault-free runs (fdi/detect/calibrate.py)
+    enabled: false
+    false_alarm_rate: 0.0   # share of those runs allowed a false alarm
+    unknown_margin: null    # the unknown-fault rule (a large residual the RBFN does not recognise is
+                            # declared unknown_joint<j>): margin × those runs' largest sustained
+                            # |residual input|; null: no such rule
+
+# Splits evaluated besides rbf_test (the paper's protocol, the top level of metrics.json), each with
+# fdi.detect.metrics.operation_metrics. `validation` is what settings are chosen on: the sweeps'
+# objective and the calibration read it (metrics.json "validation"); `test` splits are reported
+# under their names and chosen on by nothing.
+evaluation:
+  validation: rbf_val
+  test: []

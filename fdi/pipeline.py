@@ -1,5 +1,7 @@
 """The FDI experiment end to end: simulate, train the residual generator, fit the RBFN on its
-features, build the detector, evaluate.
+features, build the detector, calibrate its thresholds on the validation split (optional),
+evaluate on the test split (the paper's metrics) and on the validation and further splits
+(`operation_metrics`, under their names).
 
 `run(cfg, run_dir)` is what `scripts/train.py` calls with the composed Hydra config (as plain
 data). It writes into `run_dir`, once: `config.json`, `metrics.json`, `detector.pt`, the figures as
@@ -14,11 +16,13 @@ import hashlib
 import io
 import json
 import logging
+import math
 import os
 import shutil
 import time
 import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import lightning as L
@@ -30,8 +34,9 @@ from fdi import plots, progress, robots
 from fdi.errors import ConfigError, config_errors
 from fdi.files import CONFIG_FILE, METRICS_FILE, read_cache_entry, write_atomic, write_json
 from fdi.data.modules import RBFDataModule
+from fdi.detect.calibrate import Calibration, calibrate
 from fdi.detect.detector import Detector
-from fdi.detect.metrics import run_metrics
+from fdi.detect.metrics import operation_metrics, run_metrics
 from fdi.detect.rule import check_rule
 from fdi.detect.spec import DetectorSpec
 from fdi.models.classifier import RBFClassifier
@@ -46,8 +51,9 @@ from fdi.sim.derive import experiment_config
 log = logging.getLogger(__name__)
 
 CALLBACKS = {"fs": FSCallback, "som": SOMCallback, "grr": GRRCallback, "lrr": LRRCallback}
-RBF_KEYS = {"method", "radii", "auto_radius", "radius_scale", "basis", "bias"}  # the rest of `rbf` are method options
+RBF_KEYS = {"method", "radii", "auto_radius", "radius_scale", "basis", "bias", "labels"}  # the rest: method options
 SPLITS = ("mlp", "rbf_train", "rbf_test")
+LABELS = ("onset", "effect")  # rbf.labels: RBFN targets from each fault's onset, or from where it shows
 # What a run writes into its directory besides metrics.json (written last) and the TensorBoard log.
 RUN_OUTPUTS = (CONFIG_FILE, "detector.pt", "checkpoints", "figures")
 
@@ -97,8 +103,36 @@ def check_config(cfg: Mapping) -> None:
         check_options(rbf["method"], rbf_options(rbf), prefix="rbf.")
         for key in ("max_steps", "batch_size"):
             integer(f"mlp.{key}", mlp[key], at_least=1)
+    if rbf.get("labels", "onset") not in LABELS:
+        raise ConfigError(f"rbf.labels: {rbf['labels']!r} is not one of {list(LABELS)}")
     with config_errors("robot.fdi.n_consecutive / detector.threshold: "):
         check_rule(fdi_cfg["n_consecutive"], cfg["detector"]["threshold"])
+    check_evaluation(cfg)
+
+
+def evaluation_splits(cfg: Mapping) -> list[str]:
+    """The splits evaluated besides the paper's test split: the validation split, then the others."""
+    ev = cfg.get("evaluation") or {}
+    names = ([ev["validation"]] if ev.get("validation") else []) + list(ev.get("test") or [])
+    return list(dict.fromkeys(names))
+
+
+def check_evaluation(cfg: Mapping) -> None:
+    """ConfigError for an evaluated split the robot config lacks, or calibration without validation."""
+    data = cfg["robot"].get("data", {})
+    for name in evaluation_splits(cfg):
+        if name not in data:
+            raise ConfigError(f"evaluation: split {name!r} is not in robot.data (which has {sorted(data)})")
+    calibration = cfg["detector"].get("calibration") or {}
+    if calibration.get("enabled"):
+        if not (cfg.get("evaluation") or {}).get("validation"):
+            raise ConfigError("detector.calibration.enabled needs a validation split (evaluation.validation)")
+        with config_errors("detector.calibration."):
+            rate = finite_number("false_alarm_rate", calibration["false_alarm_rate"])
+            if not 0 <= rate < 1:
+                raise ValueError(f"false_alarm_rate must lie in [0, 1), got {rate!r}")
+            if calibration.get("unknown_margin") is not None:
+                finite_number("unknown_margin", calibration["unknown_margin"], above=0)
 
 
 def check_residual(res: Mapping) -> None:
@@ -148,7 +182,7 @@ def cache_root(cfg: Mapping) -> Path | None:
 def simulate_splits(cfg: Mapping, run_dir: Path | None = None) -> dict[str, Runs]:
     root, plant = cache_root(cfg), nominal_robot(cfg["robot"], run_dir)
     data = {}
-    for name in SPLITS:
+    for name in dict.fromkeys([*SPLITS, *evaluation_splits(cfg)]):
         with progress.stage(f"simulating the {name} data set", unit="sample") as stage:
             data[name] = make_split(cfg["robot"], name, seed=cfg["seed"], cache_dir=root and root / "sim",
                                     plant=plant, progress=stage.update)
@@ -301,8 +335,11 @@ def fit_classifier(cfg: Mapping, generator: ResidualGenerator, feature_scale: to
     names = list(data["rbf_train"].fault_names[1:])
     radii = rbf_radii(cfg, generator, feature_scale, data["rbf_train"])
     model = RBFClassifier(radii.tolist(), names, basis=rbf["basis"], bias=rbf["bias"], eval_sets=("train", "test"))
+    train = data["rbf_train"]
+    if rbf.get("labels", "onset") == "effect":  # targets where the fault shows, not where it is set
+        train = replace(train, labels=train.evident_labels())
     dm = RBFDataModule(lambda q, qd, tau: generator.features(q, qd, tau, feature_scale),
-                       data["rbf_train"], data["rbf_test"], n_faults=len(names))
+                       train, data["rbf_test"], n_faults=len(names))
     callback = CALLBACKS[rbf["method"]](**rbf_options(rbf))
     fit = trainer(cfg, logger, run_dir, f"selecting the RBFN centres ({rbf['method']})", max_epochs=1,
                   callbacks=[callback], num_sanity_val_steps=0, enable_checkpointing=False, limit_val_batches=0,
@@ -322,7 +359,7 @@ def evaluate(detector: Detector, classifier: RBFClassifier, test: Runs) -> tuple
     """Metrics of the detector on the test runs, with its scores and alarms per run."""
     detection = detector.detect(test.q, test.qd, test.tau)
     scores, alarms = detection.scores, detection.held_alarms()
-    outcome = run_metrics(alarms, test.labels, n_faults=len(detector.faults))
+    outcome = run_metrics(alarms, test.labels, n_faults=len(detector.faults), n_alarms=len(detector.alarm_names))
     sse = {name: classifier.sse[name] for name in ("train", "test")}
     metrics = {
         "n_centers": classifier.rbfn.n_centers,
@@ -333,6 +370,33 @@ def evaluate(detector: Detector, classifier: RBFClassifier, test: Runs) -> tuple
         "faults": detector.faults,
     }
     return metrics, scores, alarms
+
+
+def split_metrics(detector: Detector, runs: Runs) -> dict:
+    """`fdi.detect.metrics.operation_metrics` of the detector on a split's runs, with the runs'
+    length and the generator's fault-free residual rms per joint (before any fault's onset)."""
+    detection = detector.detect(runs.q, runs.qd, runs.tau)
+    metrics = operation_metrics(detection.held_alarms(), runs.labels, runs.dt, n_catalogue=runs.n_catalogue,
+                                scores=detection.scores, changed=runs.changes_motion()).as_dict()
+    residual = detector.residual.residuals(runs.q, runs.qd, runs.tau)
+    return {**metrics, "patterns_per_run": runs.intervals,
+            "residual_rms_fault_free": residual_rms(residual, runs.labels)}
+
+
+def calibrated(detector: Detector, runs: Runs, options: Mapping) -> tuple[Detector, Calibration]:
+    """The detector with the thresholds `fdi.detect.calibrate` sets on the fault-free time of
+    `runs` (every run before its fault's onset, all of a fault-free run), the configured threshold
+    as the lowest decision threshold, `false_alarm_rate` a share of all the runs."""
+    detection = detector.detect(runs.q, runs.qd, runs.tau)
+    faulty = (runs.labels != 0).unsqueeze(-1)  # a fault acts: not fault-free time, skipped like a NaN
+    scores, novelty = detection.scores.masked_fill(faulty, math.nan), detection.novelty.masked_fill(faulty, math.nan)
+    result = calibrate(scores, novelty, detector.n_consecutive, false_alarm_rate=options["false_alarm_rate"],
+                       floor=detector.threshold, unknown_margin=options.get("unknown_margin"))
+    if not result.met:
+        log.warning("calibration: the fault-free validation runs sustain scores of %.3g: no threshold below 1 "
+                    "keeps %.3g of them free of false alarms", result.score_level, result.false_alarm_rate)
+    spec = replace(detector.spec, threshold=result.threshold, unknown_threshold=result.unknown_threshold)
+    return Detector(detector.residual, detector.rbfn, detector.feature_scale, spec, config=detector.config), result
 
 
 # --------------------------------------------------------------------------------- run
@@ -361,9 +425,18 @@ def run(cfg: Mapping, run_dir: str | os.PathLike) -> dict:
                         faults=test.fault_names[1:], n_consecutive=fdi_cfg["n_consecutive"],
                         threshold=cfg["detector"]["threshold"], joint_names=test.joint_names)
     detector = Detector(generator, classifier.rbfn, scale, spec, config=cfg)
+    validation = (cfg.get("evaluation") or {}).get("validation")
+    calibration = None
+    if (cfg["detector"].get("calibration") or {}).get("enabled"):
+        with progress.stage(f"calibrating the thresholds on {validation}"):
+            detector, calibration = calibrated(detector, data[validation], cfg["detector"]["calibration"])
 
     with progress.stage("evaluating the detector on the test runs"):
         metrics, scores, alarms = evaluate(detector, classifier, test)
+        for name in evaluation_splits(cfg):
+            metrics["validation" if name == validation else name] = {"split": name, **split_metrics(detector, data[name])}
+    if calibration is not None:
+        metrics["calibration"] = calibration.as_dict()
     residual = generator.residuals(test.q, test.qd, test.tau)
     prefix = "mlp_" if generator.kind == "mlp" else ""  # the paper's runs keep their key
     metrics[f"{prefix}residual_rms_fault_free_test"] = residual_rms(residual, test.labels)

@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -80,6 +82,24 @@ def job_config(cfg: DictConfig) -> dict:
     return plain
 
 
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def check_group_choices(args: Sequence[str]) -> None:
+    """Exit 2 with the choices for a config group option that does not exist (`residual=kalman`):
+    Hydra's own message for it is a traceback-like error with exit code 1."""
+    for arg in args:
+        match = re.fullmatch(r"[+~]{0,2}([A-Za-z_]+)=([\w,.-]+)", arg)
+        if not match or not (CONF / match[1]).is_dir():
+            continue
+        choices = sorted(path.stem for path in (CONF / match[1]).glob("*.yaml"))
+        for choice in match[2].split(","):
+            if choice not in choices and choice != "null":
+                print(f"train.py: {match[1]}={choice}: no such option; choose from {', '.join(choices)}",
+                      file=sys.stderr)
+                sys.exit(2)
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
 def main(cfg: DictConfig) -> float:
     from fdi import pipeline, progress  # after Hydra has parsed the command line: --help stays fast
@@ -124,6 +144,12 @@ def main(cfg: DictConfig) -> float:
         if cfg.get("on_job_failure") == "raise":
             raise
         return math.nan
+    for name in pipeline.evaluation_splits(plain):
+        m = metrics["validation" if name == plain["evaluation"]["validation"] else name]
+        log.info("%s: false alarms in %d/%d runs, missed %s/%d, misisolated %s, delay median %s samples, faults "
+                 "outside the catalogue detected %s/%d", name, m["false_alarm_runs"], m["runs"], m["missed_any"],
+                 m["catalogue_runs"], m["misisolated"], m["delay_median_samples"], m["unknown_detected"],
+                 m["unknown_runs"])
     log.info("false alarms %d/%d, missed %d, misisolated %d, mean delay %s samples; results in %s",
              metrics["false_alarms"], metrics["test_runs"], metrics["missed"], metrics["misisolated"],
              metrics["mean_delay_samples"], run_dir)
@@ -131,4 +157,5 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
+    check_group_choices(sys.argv[1:])
     main()

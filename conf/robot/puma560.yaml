@@ -48,13 +48,14 @@ data:                    # the paper's data sets; runs are condition-major
     conditions: [free_swinging_joint0, free_swinging_joint1, free_swinging_joint2, none]
     window: [60, 228]    # inside the moving part (20-80 % of the motion)
     onset: 0
-  rbf_test:              # 30 × 15 × 4; fault from window sample 5: 5 clean samples for false alarms
+  rbf_test: &rbf_test  # 30 × 15 × 4; fault from window sample 5: 5 clean samples for false alarms
     recording: null
     trajectories: 30
     samples: 15
     conditions: [free_swinging_joint0, free_swinging_joint1, free_swinging_joint2, none]
     window: [60, 225]
     onset: 5
+  rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
   fig12:                 # Figs. 12-13: the named motion once per condition, fault from sample 10
     trajectories: 1
     samples: 60

@@ -47,13 +47,14 @@ data:                    # the paper's data sets; runs are condition-major
     conditions: [locked_joint0, locked_joint1, none]
     window: [60, 200]    # inside the moving part (20-80 % of the motion): both joints move
     onset: 0
-  rbf_test:              # 17 × 100 × 3; fault from window sample 10: 10 clean samples for false alarms
+  rbf_test: &rbf_test  # 17 × 100 × 3; fault from window sample 10: 10 clean samples for false alarms
     recording: null
     trajectories: 17
     samples: 100
     conditions: [locked_joint0, locked_joint1, none]
     window: [60, 140]
     onset: 10
+  rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
   fig8:                  # Fig. 8: the paper's motion, joint 1 (index 0) locked from sample 10 to 160
     trajectories: 1
     samples: 200

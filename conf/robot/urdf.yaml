@@ -40,12 +40,13 @@ data:                    # the Puma preset's data sets (conditions null: every f
     conditions: null
     window: [60, 228]
     onset: 0
-  rbf_test:
+  rbf_test: &rbf_test
     trajectories: 30
     samples: 15
     conditions: null
     window: [60, 225]
     onset: 5
+  rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
 
 fdi:
   joints: null           # monitored joints (null: the first three moving joints)

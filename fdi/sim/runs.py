@@ -127,6 +127,22 @@ class Runs:
         effect = self.fault_effect.cpu()
         return (self.fault_class > 0) & ((effect > threshold) | effect.isnan())
 
+    def evident_labels(self, threshold: float = MOTION_CHANGE) -> torch.Tensor:
+        """(B, T) labels from the first interval at whose end a faulty run's noise-free q̇ (any
+        joint) differs from its fault-free twin's (the run of the same start, goal and delay without
+        fault) by more than `threshold` rad/s, 0 before: what a classifier can tell from the data,
+        for faults that begin where they change nothing for a while (a joint at rest held by
+        friction, locked at rest). Runs without a twin in this object keep `labels`."""
+        labels = self.labels.clone()
+        free = (self.fault_class == 0).nonzero().flatten().tolist()
+        for b in (self.fault_class > 0).nonzero().flatten().tolist():
+            twin = next((f for f in free if torch.equal(self.start[f], self.start[b]) and
+                         torch.equal(self.goal[f], self.goal[b]) and bool(self.delay[f] == self.delay[b])), None)
+            if twin is not None:
+                apart = (self.qd_true[b, 1:] - self.qd_true[twin, 1:]).abs().amax(-1) > threshold
+                labels[b] = torch.where(apart.cummax(0).values, labels[b], 0)
+        return labels
+
     def __len__(self) -> int:
         return self.batch
 

@@ -31,8 +31,21 @@ def check_objective(weights: object) -> dict[str, float]:
         return {name: finite_number(f"objective.{name}", weight) for name, weight in weights.items()}
 
 
+VALIDATION_TERMS = {"false_alarm_rate": "false_alarm_rate", "missed_rate": "missed_any_rate",
+                    "misisolated_rate": "misisolated_rate"}  # term: its name in operation_metrics
+
+
 def objective_term(metrics: Mapping, name: str) -> float:
-    """One term of the objective from a job's metrics (see OBJECTIVE_TERMS)."""
+    """One term of the objective from a job's metrics (see OBJECTIVE_TERMS): the detection terms
+    from its validation split (metrics["validation"], `operation_metrics`; delay_fraction from the
+    median delay) when it has one, else from its test split (the top level)."""
+    validation = metrics.get("validation")
+    if validation is not None and (name in VALIDATION_TERMS or name == "delay_fraction"):
+        if name == "delay_fraction":
+            delay = validation["delay_median_samples"]
+            return 1.0 if delay is None else delay / validation["patterns_per_run"]
+        value = validation[VALIDATION_TERMS[name]]
+        return 0.0 if value is None else float(value)  # None: no run of that kind to get wrong
     if name == "delay_fraction":
         delay = metrics["mean_delay_samples"]
         return 1.0 if delay is None else delay * metrics["test_runs"] / metrics["test_patterns"]

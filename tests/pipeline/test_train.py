@@ -18,13 +18,16 @@ from fdi.sim import make_split
 ROOT = Path(__file__).parents[2]
 # A few short runs per data set, early in the motion (the simulation runs up to the window's end),
 # and a short MLP training: seconds, not minutes.
-WINDOWS = ["robot.data.mlp.window=30", "robot.data.rbf_train.window=60", "robot.data.rbf_test.window=60"]
+WINDOWS = ["robot.data.mlp.window=30", "robot.data.rbf_train.window=60", "robot.data.rbf_test.window=60",
+           "robot.data.rbf_val.window=60"]
 TINY = {
     "twolink": ["robot.data.mlp.trajectories=6", "robot.data.rbf_train.trajectories=3",
                 "robot.data.rbf_train.samples=15", "robot.data.rbf_test.trajectories=2",
-                "robot.data.rbf_test.samples=30", "robot.fdi.mlp_steps=40", *WINDOWS],
+                "robot.data.rbf_test.samples=30", "robot.data.rbf_val.trajectories=2",
+                "robot.data.rbf_val.samples=30", "robot.fdi.mlp_steps=40", *WINDOWS],
     "puma560": ["robot.data.mlp.trajectories=8", "robot.data.rbf_train.trajectories=3",
-                "robot.data.rbf_test.trajectories=2", "robot.fdi.mlp_steps=40", *WINDOWS],
+                "robot.data.rbf_test.trajectories=2", "robot.data.rbf_val.trajectories=2",
+                "robot.fdi.mlp_steps=40", *WINDOWS],
 }
 
 
@@ -184,10 +187,13 @@ def test_app_without_a_robot_says_how_to_choose(tmp_path):
     assert "no robot chosen: add +robot=twolink or +robot=puma560" in out.stderr + out.stdout
 
 
-def test_app_with_an_unknown_rbf_lists_the_choices(tmp_path):
-    out = app("+robot=twolink", "rbf=kmeans", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
-    assert out.returncode != 0
-    assert "Could not find 'rbf/kmeans'" in out.stderr and "som" in out.stderr and "fs" in out.stderr
+@pytest.mark.parametrize("option, choices", [("rbf=kmeans", "fs, grr, lrr, som"),
+                                             ("residual=mlp,kalman", "hybrid, mlp, model, momentum")])
+def test_app_with_an_unknown_group_option_lists_the_choices(option, choices, tmp_path):
+    out = app("+robot=twolink", option, f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert out.returncode == 2 and not (tmp_path / "run").exists()
+    assert f"{option.split('=')[0]}={option.split(',')[-1].split('=')[-1]}: no such option; choose from {choices}" \
+        in out.stderr
 
 
 def test_app_runs_and_never_overwrites(cache, tmp_path):
