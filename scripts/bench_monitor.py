@@ -2,14 +2,22 @@
 
     PYTHONPATH=. python scripts/bench_monitor.py [--detector outputs/<run>/detector.pt] [--steps 20000]
 
-Per-step latency (median, p99, µs) of `Monitor.step` with numpy and with torch samples, of the
-exported TorchScript program (`Detector.export`, loaded by `torch.jit.load`), and, as the
-reference the monitor replaces, of `Detector.detect` on the last two samples. All four are timed
-in interleaved blocks in one process, so they see the same machine load, on a synthetic recording
-of the detector's plant (`fdi.testing.synthetic`). Then `detect` throughput (samples/s) for 1, 64
-and 1024 runs × 100 samples. Default detector: a synthetic Puma-sized one (6 joints, 3 monitored,
-MLP 9-29-3, RBFN 6 inputs, 250 centres, 3 outputs, N = 3). Target: median step ≤ 50 µs, 20× below
-the 1000 µs of a 1 kHz control loop.
+Per-step latency (median, p95, p99, µs) of `Monitor.step` for each residual generator on the Puma
+(mlp; model, hybrid and momentum, whose streams run the nominal model's dynamics of one state by
+`Robot.single()`), of `Monitor.step` with torch samples, of the exported TorchScript program
+(`Detector.export`, loaded by `torch.jit.load`), and, as the reference the monitor replaces, of
+`Detector.detect` on the last two samples. All are timed in interleaved blocks in one process, so
+they see the same machine load. Then `detect` throughput (samples/s) for 1, 64 and 1024 runs ×
+100 samples of the mlp detector.
+
+The mlp detector (default: a synthetic Puma-sized one, 6 joints, 3 monitored, MLP 9-29-3, RBFN 6
+inputs, 250 centres, 3 outputs, N = 3, on a synthetic recording of its plant,
+`fdi.testing.synthetic`; or `--detector`). The model-based ones: the Puma model as the nominal
+model, an RBFN of 250 centres fitted (global ridge) on their features of a short closed-loop Puma
+simulation with the paper's three free-swinging faults, stepped on that simulation; the hybrid's
+correction MLP (9-29-3) is untrained (the latency does not depend on its weights).
+Targets (issue 12): median ≤ 20 µs with the MLP residual, ≤ 100 µs with the others (a 1 kHz loop
+has 1000 µs).
 """
 
 from __future__ import annotations
@@ -25,16 +33,54 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fdi import residuals, robots, sim
 from fdi.detect.detector import Detector
+from fdi.rbf import fit
+from fdi.residuals.mlp_network import ResidualMLP
 from fdi.testing.synthetic import synthetic_detector, synthetic_recording
 
-TARGET_US = 50.0
+TARGET_US = {"mlp": 20.0, "model": 100.0, "hybrid": 100.0, "momentum": 100.0}
+JOINTS, CENTERS, DT = [0, 1, 2], 250, 0.01
 
 
 def puma_sized() -> Detector:
-    return synthetic_detector(dof=6, joints=(0, 1, 2), hidden=29, n_faults=3, n_centers=250,
+    return synthetic_detector(dof=6, joints=(0, 1, 2), hidden=29, n_faults=3, n_centers=CENTERS,
                               training_runs=4, samples=100, n_consecutive=3, dt=0.001,
                               robot="synthetic-puma-sized", seed=0)
+
+
+def puma_runs() -> sim.Runs:
+    """Closed-loop Puma runs, 100 samples: fault-free and each joint 0-2 free-swinging from sample 30."""
+    arm = robots.load("puma560")
+    start = arm.poses["qn"][None].expand(4, -1)
+    goal = start + torch.tensor([1.0, 0.6, 0.8, 0.4, 0.5, 0.5], dtype=torch.float64)
+    with warnings.catch_warnings():  # a free-swinging joint may saturate the controller
+        warnings.simplefilter("ignore", UserWarning)
+        return sim.simulate(arm, sim.Quintic(start=start, goal=goal, duration=1.0), samples=100, dt=DT,
+                            faults=[None] + [sim.FreeSwinging(j, start=30) for j in JOINTS])
+
+
+def physics_detector(kind: str, runs: sim.Runs) -> Detector:
+    """A Puma detector with a model-based generator, its RBFN fitted on `runs`' features."""
+    arm = robots.load("puma560")
+    if kind == "momentum":
+        generator = residuals.MomentumResidual(JOINTS, arm, dt=DT, gain=30.0)
+    elif kind == "model":
+        generator = residuals.ModelResidual(JOINTS, arm, dt=DT)
+    else:
+        mlp = ResidualMLP(len(JOINTS), hidden=29, predict_increment=False)
+        x = torch.cat([runs.q[:, :-1, JOINTS], runs.qd[:, :-1, JOINTS], runs.tau[:, :, JOINTS]], -1).reshape(-1, 9)
+        mlp.fit_normalization(x.float(), runs.qd[:, 1:, JOINTS].reshape(-1, 3).float())
+        generator = residuals.HybridResidual(JOINTS, arm, dt=DT, mlp=mlp.eval())
+    scale = torch.ones(2 * len(JOINTS), dtype=torch.float64)
+    X = generator.features(runs.q, runs.qd, runs.tau, scale).reshape(-1, 2 * len(JOINTS))
+    labels = runs.labels.reshape(-1)
+    keep = torch.isfinite(X).all(-1)
+    Y = torch.nn.functional.one_hot(labels, 4)[:, 1:].double()
+    centers = X[keep][torch.randperm(int(keep.sum()), generator=torch.Generator().manual_seed(0))[:CENTERS]]
+    rbfn = fit(X[keep], Y[keep], X[keep].std(0), method="grr", centers=centers)
+    return Detector(generator, rbfn, scale, robot="puma560", dof=6, joints=JOINTS, dt=DT,
+                    faults=list(runs.fault_names[1:]), n_consecutive=3)
 
 
 def latencies(steppers: dict, steps: int, block: int = 500) -> dict[str, np.ndarray]:
@@ -80,22 +126,31 @@ def main() -> None:
         program = torch.jit.load(detector.export(Path(tmp) / "monitor.pt"))
     for sample in torch_samples[:50]:  # TorchScript's profiling executor optimises on the first calls
         program(*sample)
+    runs = puma_runs()
+    physics = {}
+    for kind in ("model", "hybrid", "momentum"):
+        physics[kind] = (physics_detector(kind, runs).monitor().step,
+                         [(runs.q[b, t].numpy(), runs.qd[b, t].numpy(), runs.tau[b, min(t, runs.tau.shape[1] - 1)].numpy())
+                          for b in range(runs.batch) for t in range(runs.q.shape[1])])
     steppers = {
-        "Monitor.step, numpy samples": (monitor.step, numpy_samples),
-        "Monitor.step, torch samples": (monitor.step, torch_samples),
-        "exported program (torch.jit.load)": (program, torch_samples),
-        "reference: detect() on the last 2 samples": (detector.detect, windows),
+        "Monitor.step, mlp": (monitor.step, numpy_samples),
+        "Monitor.step, model": physics["model"],
+        "Monitor.step, hybrid": physics["hybrid"],
+        "Monitor.step, momentum": physics["momentum"],
+        "Monitor.step, mlp, torch samples": (monitor.step, torch_samples),
+        "exported program (torch.jit.load), mlp": (program, torch_samples),
+        "reference: detect() on the last 2 samples, mlp": (detector.detect, windows),
     }
     with warnings.catch_warnings():  # default grad mode, as in a user's loop
         warnings.simplefilter("ignore", RuntimeWarning)  # detect() on 2 samples: "no alarm is possible"
         times = latencies(steppers, args.steps)
     print(f"\nPer-step latency, {args.steps} steps each, interleaved in blocks of 500 (µs):\n")
-    print("| method | median | p99 | max |\n|---|---:|---:|---:|")
+    print("| method | median | p95 | p99 | target (median) |\n|---|---:|---:|---:|---|")
     for name, t in times.items():
-        print(f"| {name} | {np.median(t):.1f} | {np.percentile(t, 99):.1f} | {t.max():.0f} |")
-    median = float(np.median(times["Monitor.step, numpy samples"]))
-    print(f"\nMonitor.step median {median:.1f} µs: target ≤ {TARGET_US:.0f} µs "
-          f"{'met' if median <= TARGET_US else 'NOT met'}")
+        kind = name.removeprefix("Monitor.step, ")
+        target = f"≤ {TARGET_US[kind]:.0f}: {'met' if np.median(t) <= TARGET_US[kind] else 'NOT met'}" \
+            if kind in TARGET_US else ""
+        print(f"| {name} | {np.median(t):.1f} | {np.percentile(t, 95):.1f} | {np.percentile(t, 99):.1f} | {target} |")
 
     print("\nBatch throughput of detect() (runs × 100 samples, best of 5):\n")
     print("| runs | samples | time (ms) | samples/s |\n|---:|---:|---:|---:|")

@@ -14,8 +14,9 @@ they neither advance nor reset, so the N consecutive outputs are counted over as
 Values of joints the detector does not monitor are not read.
 
 Cost: the sample is copied into preallocated float64 buffers with numpy and scored by
-`StepProgram.advance` (five matrix-vector products and in-place ops on its buffers, the rule on
-Python numbers); a step allocates no tensor memory.
+`StepProgram.advance` (five numpy matrix-vector products and in-place ops on its buffers, the rule
+on Python numbers); a step allocates no tensor memory. A model-based generator's sample goes to its
+`ResidualStream` (the dynamics of one state by `Robot.single()`), then to the same numpy head.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 import torch
 
 from fdi.detect.program import ResidualStepProgram, StepProgram
-from fdi.residuals.base import columns
+from fdi.residuals.base import all_finite, columns
 from fdi.validation import as_tensor
 
 
@@ -53,7 +54,7 @@ class Monitor:
         q, qd, tau = self._sample("q", q), self._sample("qd", qd), self._sample("tau", tau)
         program = self._program
         if type(program) is ResidualStepProgram:
-            return program.step(*(torch.from_numpy(np.asarray(x, dtype=np.float64)) for x in (q, qd, tau)))
+            return program.step(*(np.asarray(x, dtype=np.float64) for x in (q, qd, tau)))
         c = program.state[StepProgram.PARITY]
         x = self._x_next[c]
         sq, sqd, stau = self._slots
@@ -61,7 +62,7 @@ class Monitor:
         x[sq] = q[index]
         x[sqd] = qd[index]
         x[stau] = tau[index]
-        sample_ok = bool(np.isfinite(x).all())
+        sample_ok = all_finite(x)
         qd_now = self._qd_now[c]
         qd_now[:] = x[sqd]
         return program.advance(sample_ok, sample_ok or bool(np.isfinite(qd_now).all()))

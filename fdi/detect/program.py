@@ -10,22 +10,26 @@ Folding, done once from the trained modules:
   units' squared distances (with the Cauchy +1, negated for the Gaussian) are one product
   z = [αC, −α/2, c0]·[a, |a|², 1], α = −2 (Cauchy) or 2 (Gaussian), so no bias is broadcast.
 
-A sample then costs five matrix-vector products and two element-wise ops. The batched and the
-one-sample forms use the same constants and the same order of operations; they differ only by the
-rounding of matrix-matrix against matrix-vector kernels (scores within ~3e-14 of each other on the
-synthetic detectors of the tests), never by the arithmetic.
+A sample then costs five matrix-vector products and two element-wise ops. The batched form runs
+them as torch ops; the one-sample form of the eager `Monitor` runs them in numpy (a numpy call on
+these small vectors costs ~0.5 µs, an eager torch op ~2-3 µs), each bias the weight of a constant 1
+ending its input buffer so that a layer is one product; the exported program (TorchScript) runs the
+torch ops of `StepProgram.score`. All use the same constants; they differ only by the rounding of
+other kernels and summation orders (scores within ~3e-14 of each other on the synthetic detectors
+of the tests), never by the arithmetic.
 """
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
 from fdi.detect.rule import NOT_ASSESSED, step_decision
 from fdi.detect.spec import DetectorSpec
-from fdi.residuals.base import FeatureMap
-from fdi.residuals.mlp import activate_
+from fdi.residuals.base import FeatureMap, ResidualStream
+from fdi.residuals.mlp import activate_, numpy_layers, run_numpy_layers, with_bias
 
 DTYPE = torch.float64
 CHUNK_ELEMENTS = 1 << 18  # rows per chunk × centres: a (rows, centres) block of 2 MiB, about L2
@@ -74,13 +78,51 @@ def batch_scores(head: Head, V: torch.Tensor) -> torch.Tensor:
 
 
 # ------------------------------------------------------------------------------------ one sample
+class HeadStep:
+    """The folded head on one pattern vector in numpy, on preallocated buffers; `scores` is the
+    caller's (a numpy view of its scores tensor)."""
+
+    def __init__(self, head: Head, scores: np.ndarray) -> None:
+        n2, m = head.A.shape[0], head.centers.shape[0]
+        self.A = with_bias(head.A, head.a0)
+        self.centers = head.centers.contiguous().numpy()
+        self.weights = with_bias(head.weights_t, head.offset)
+        self.cauchy = head.cauchy
+        self.a_ext = np.ones(n2 + 2)  # [a, |a|², 1]
+        self.a, self.square = self.a_ext[:n2], n2
+        self.z_ext = np.ones(m + 1)   # [φ(z), 1]
+        self.z = self.z_ext[:m]
+        self.scores = scores
+
+    def score(self, v: np.ndarray) -> list[float]:
+        """RBFN outputs of the pattern vector V given as [V, 1] `(d + 1,)` (into `scores`)."""
+        a, z = self.a, self.z
+        np.dot(self.A, v, out=a)
+        self.a_ext[self.square] = a.dot(a)
+        np.dot(self.centers, self.a_ext, out=z)
+        if self.cauchy:
+            np.reciprocal(z, out=z)
+        else:
+            np.exp(z, out=z)
+        np.dot(self.weights, self.z_ext, out=self.scores)
+        return self.scores.tolist()
+
+
+def novelty_into(weight: np.ndarray, novelty: np.ndarray, v: np.ndarray) -> list[float]:
+    """novelty = |weight·v| (the unknown-fault rule's |residual inputs|, v ending with its 1)."""
+    np.dot(weight, v, out=novelty)
+    np.abs(novelty, out=novelty)
+    return novelty.tolist()
+
+
 class StepProgram(nn.Module):
     """The monitor's state and one-sample step on preallocated float64 buffers (TorchScript-able).
 
-    Buffer layout: V[c] = [h (H), x(t−1) (3n), θ̇(t) (n)] for parity c; the sample of step t is
+    Buffer layout: V[c] = [h (H), x(t−1) (3n), θ̇(t) (n), 1] for parity c; the sample of step t is
     written to V[1−c]'s x slot (it is step t+1's x(t−1)) and its θ̇ also to V[c]'s θ̇ slot, so no
     state is copied between steps. `advance` is shared by the eager `Monitor` (which writes the
-    sample with numpy) and `forward` (the exported step, which writes it with torch ops).
+    sample with numpy and scores it with `score_numpy`) and `forward` (the exported step, which
+    writes it and scores it with torch ops, `score`); both work on the same buffers.
     Everything is a plain attribute (no registered buffers) for cheap attribute access in Python.
     """
 
@@ -122,13 +164,15 @@ class StepProgram(nn.Module):
         self.weights_t, self.offset = head.weights_t, head.offset
         K, m = head.offset.shape[0], head.centers.shape[0]
 
-        self.V = torch.zeros(2, H + 4 * n, dtype=DTYPE)
-        self.rows = [self.V[0], self.V[1]]
+        d = H + 4 * n
+        self.V = torch.zeros(2, d + 1, dtype=DTYPE)
+        self.V[:, d] = 1.0  # the constant input of the numpy layers' biases
+        self.rows = [self.V[0, :d], self.V[1, :d]]
         self.x_next = [self.V[1, H:H + 3 * n], self.V[0, H:H + 3 * n]]
         self.q_next = [v[:n] for v in self.x_next]
         self.qd_next = [v[n:2 * n] for v in self.x_next]
         self.tau_next = [v[2 * n:] for v in self.x_next]
-        self.qd_now = [self.V[0, H + 3 * n:], self.V[1, H + 3 * n:]]
+        self.qd_now = [self.V[0, H + 3 * n:d], self.V[1, H + 3 * n:d]]
         hidden = [torch.zeros(w.shape[0], dtype=DTYPE) for w in fm.weights[:-1]]
         self.layer_in, self.layer_out = [], []
         for c in range(2):
@@ -147,6 +191,13 @@ class StepProgram(nn.Module):
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.no_novelty = []
         self.run_lengths = [0] * (K + (n if self.unknown else 0))
+        # the numpy form on the same V (eager only; TorchScript leaves these Python attributes out):
+        # per parity, the hidden layers from [x(t−1), θ̇(t), 1] to h; the head; the novelty map
+        rows = self.V.numpy()
+        self.numpy_layers = [numpy_layers(fm, rows[c, H:], rows[c, :H]) for c in range(2)]
+        self.numpy_rows = [rows[0], rows[1]]
+        self.numpy_head = HeadStep(head, self.scores.numpy())
+        self.numpy_novelty = with_bias(self.N, self.n0), self.novelty.numpy()
 
     @torch.jit.export
     def reset(self) -> None:
@@ -176,11 +227,22 @@ class StepProgram(nn.Module):
         torch.addmv(self.offset, self.weights_t, self.z, out=self.scores)
         return self.scores.tolist()
 
+    @torch.jit.unused
+    def score_numpy(self, c: int) -> list[float]:
+        """`score` in numpy on the same buffers: the eager Monitor's form, 3-4 times faster."""
+        run_numpy_layers(self.numpy_layers[c], self.activation)
+        return self.numpy_head.score(self.numpy_rows[c])
+
     @torch.jit.export
     def novelty_of(self, c: int) -> list[float]:
         """|residual inputs| of the pattern held in V[c] (into `novelty`): the unknown-fault rule's."""
         torch.addmv(self.n0, self.N, self.rows[c], out=self.novelty)
         return self.novelty.abs_().tolist()
+
+    @torch.jit.unused
+    def novelty_numpy(self, c: int) -> list[float]:
+        """`novelty_of` in numpy on the same buffers (the eager Monitor's form)."""
+        return novelty_into(*self.numpy_novelty, self.numpy_rows[c])
 
     @torch.jit.export
     def advance(self, sample_ok: bool, qd_ok: bool) -> int:
@@ -198,12 +260,17 @@ class StepProgram(nn.Module):
         if not started:
             return 0
         if previous_ok and qd_ok:
-            scores = self.score(c)
+            scores = self.score(c) if torch.jit.is_scripting() else self.score_numpy(c)
             finite = True
             for s in scores:
                 finite = finite and math.isfinite(s)
             if finite:
-                novelty = self.novelty_of(c) if self.unknown else self.no_novelty
+                if not self.unknown:
+                    novelty = self.no_novelty
+                elif torch.jit.is_scripting():
+                    novelty = self.novelty_of(c)
+                else:
+                    novelty = self.novelty_numpy(c)
                 return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
                                      novelty, self.unknown_threshold)
         state[self.UNASSESSED] += 1
@@ -231,23 +298,25 @@ class StepProgram(nn.Module):
 
 class ResidualStepProgram:
     """One sample at a time for a generator without a folded step (the model-based ones): its
-    `ResidualStream` gives the residual, the folded head scores V = [residual, θ̇] as `detect` does.
-    Same state layout and attributes as `StepProgram`, for `Monitor`."""
+    `ResidualStream` gives the residual (numpy), `HeadStep` scores V = [residual, θ̇] as `detect`
+    does. Same state layout and attributes as `StepProgram`, for `Monitor`."""
 
     NOT_ASSESSED = NOT_ASSESSED
     PARITY, PREVIOUS_OK, STARTED, SAMPLES, UNASSESSED = StepProgram.PARITY, StepProgram.PREVIOUS_OK, \
         StepProgram.STARTED, StepProgram.SAMPLES, StepProgram.UNASSESSED
 
-    def __init__(self, stream, fm: FeatureMap, head: Head, spec: DetectorSpec) -> None:
-        self.stream, self.head = stream, head
+    def __init__(self, stream: ResidualStream, fm: FeatureMap, head: Head, spec: DetectorSpec) -> None:
+        self.stream = stream
         self.dof, self.joints, self.robot = spec.dof, list(spec.joints), spec.robot
         self.n_consecutive, self.threshold = spec.n_consecutive, spec.threshold
-        self.joint_index = torch.tensor(self.joints, dtype=torch.long)
         n, K = len(self.joints), head.offset.shape[0]
+        self.v = np.ones(2 * n + 1)  # [residual, θ̇, 1]
+        self.residual, self.qd_now = self.v[:n], self.v[n:2 * n]
         self.unknown_threshold = spec.unknown_threshold
-        self.N, self.n0 = fm.M[:n], fm.m0[:n]
         self.scores = torch.full((K,), math.nan, dtype=DTYPE)
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
+        self.head = HeadStep(head, self.scores.numpy())
+        self.novelty_map = with_bias(fm.M[:n], fm.m0[:n]), self.novelty.numpy()
         self.state = [0, 0, 0, 0, 0]
         self.run_lengths = [0] * (K + (0 if self.unknown_threshold is None else n))
 
@@ -258,22 +327,20 @@ class ResidualStepProgram:
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)
 
-    def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> int:
-        """One sample (all `dof` joints, float64) → 0 none, k fault k, −1 not assessed."""
+    def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> int:
+        """One sample (all `dof` joints, float64 numpy) → 0 none, k fault k, −1 not assessed."""
         self.state[self.SAMPLES] += 1
         r = self.stream.step(q, qd, tau)
         if r is None:
             return 0
-        V = torch.cat([r, qd.index_select(0, self.joint_index)])[None]
-        scores = batch_scores(self.head, V)[0]
-        if bool(torch.isfinite(scores).all()):
-            self.scores.copy_(scores)
-            novelty: list[float] = []
-            if self.unknown_threshold is not None:
-                torch.addmv(self.n0, self.N, V[0], out=self.novelty)
-                novelty = self.novelty.abs_().tolist()
-            return step_decision(scores.tolist(), self.run_lengths, self.n_consecutive, self.threshold,
-                                 novelty, math.inf if self.unknown_threshold is None else self.unknown_threshold)
+        self.residual[:] = r
+        self.qd_now[:] = qd[self.joints]
+        scores = self.head.score(self.v)
+        if all(map(math.isfinite, scores)):  # a NaN residual (pattern not assessable) gives NaN scores
+            unknown = self.unknown_threshold is not None
+            return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
+                                 novelty_into(*self.novelty_map, self.v) if unknown else [],
+                                 self.unknown_threshold if unknown else math.inf)
         self.state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)

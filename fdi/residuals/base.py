@@ -15,10 +15,12 @@ generator without a learned part (or with state across samples) uses the default
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -35,6 +37,12 @@ class FeatureMap:
     activation: str = ""
     weights: tuple[torch.Tensor, ...] = ()  # hidden layers; the first includes the input standardisation
     biases: tuple[torch.Tensor, ...] = ()
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """Whether a small 1-D array holds no NaN or ±inf (on Python floats: a third of numpy's
+    `isfinite(x).all()` for a few values)."""
+    return all(map(math.isfinite, x.tolist()))
 
 
 def columns(joints: Sequence[int]) -> slice | list[int]:
@@ -118,13 +126,14 @@ class ResidualGenerator(nn.Module):
 
 class ResidualStream:
     """A generator's residuals one sample at a time: `step` takes a sample (all dof joints, float64
-    tensors) and returns the residual `(n,)` of the pattern it ends, None for the first sample, NaN
-    where the pattern cannot be assessed."""
+    numpy arrays, not kept: the caller may overwrite them) and returns the residual `(n,)` of the
+    pattern it ends (numpy, valid until the next step), None for the first sample, NaN where the
+    pattern cannot be assessed."""
 
     def reset(self) -> None:
         raise NotImplementedError
 
-    def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor | None:
+    def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray | None:
         raise NotImplementedError
 
 
@@ -138,9 +147,9 @@ class WindowStream(ResidualStream):
     def reset(self) -> None:
         self.previous = None
 
-    def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor | None:
-        previous, self.previous = self.previous, (q, qd, tau)
+    def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray | None:
+        previous, self.previous = self.previous, tuple(torch.tensor(x, dtype=DTYPE) for x in (q, qd, tau))
         if previous is None:
             return None
         window = [torch.stack([a, b])[None] for a, b in zip(previous, self.previous)]
-        return self.generator.residuals(*window)[0, 0]
+        return self.generator.residuals(*window)[0, 0].numpy()

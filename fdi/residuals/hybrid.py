@@ -3,6 +3,10 @@ fault-free runs, what the model gets wrong (friction near rest, mass and payload
 
     residual = θ̇(t+Δt) − [model prediction + MLP(θ, θ̇, τ at t)] = model residual − MLP(x)
 
+The correction is evaluated in float64 (the trained weights converted, the input and output
+standardisation folded in, as `fdi.residuals.mlp` folds the paper's MLP), in the batched residuals
+and in the one-sample stream alike.
+
 The physics carries what the model knows everywhere, in and out of the training data's state
 space; the network only has to learn a small, smooth correction, so its errors off its data stay
 small too. The MLP is trained by backpropagation (Lightning) on the model residual as its target.
@@ -13,13 +17,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import lightning as L
+import numpy as np
 import torch
 
 from fdi import robots
 from fdi.data.modules import MLPDataModule
-from fdi.residuals.base import DTYPE, pattern_inputs
+from fdi.residuals.base import DTYPE, FeatureMap, pattern_inputs
+from fdi.residuals.mlp import fold_features, hidden_layers, numpy_layers, run_numpy_layers, with_bias
 from fdi.residuals.mlp_network import ResidualMLP
-from fdi.residuals.model import ModelResidual
+from fdi.residuals.model import ModelResidual, ModelStream
 from fdi.sim.plant import COULOMB_VELOCITY
 from fdi.sim.runs import Runs
 
@@ -44,12 +50,44 @@ class HybridResidual(ModelResidual):
         """The uncorrected model residual (the MLP's training target)."""
         return super().residuals(q, qd, tau)
 
+    def correction_map(self) -> tuple[FeatureMap, torch.Tensor, torch.Tensor]:
+        """The correction MLP folded in float64: its hidden layers, and the output layer (W, b) with
+        correction = W·h + b (the negated residual rows of `fold_features`' map)."""
+        n = self.n_joints
+        fm = fold_features(self.mlp, torch.ones(2 * n, dtype=DTYPE), self.joints)
+        return fm, -fm.M[:n, :fm.M.shape[1] - 4 * n], -fm.m0[:n]
+
     def residuals(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
         x, _, _ = pattern_inputs(self.joints, q, qd, tau)
-        dtype = self.mlp.input_norm.mean.dtype
+        fm, weight, bias = self.correction_map()
         with torch.no_grad():
-            correction = self.mlp(torch.nan_to_num(x).to(dtype)).to(DTYPE)
+            h = hidden_layers(fm, torch.nan_to_num(x).reshape(-1, x.shape[-1]))
+            correction = torch.addmm(bias, h, weight.T).reshape(*x.shape[:-1], -1)
         return self.model_residuals(q, qd, tau) - correction  # NaN rows stay NaN
+
+    def stream(self) -> "HybridStream":
+        return HybridStream(self)
+
+
+class HybridStream(ModelStream):
+    """`ModelStream` with the correction added to the prediction, the MLP in numpy."""
+
+    def __init__(self, generator: HybridResidual) -> None:
+        super().__init__(generator)
+        fm, weight, bias = generator.correction_map()
+        n, H = generator.n_joints, weight.shape[1]
+        self.x = np.ones(3 * n + 1)  # [θ, θ̇, τ of the monitored joints, 1]
+        self.hidden = np.ones(H + 1)
+        self.layers = numpy_layers(fm, self.x, self.hidden[:H])
+        self.output = with_bias(weight, bias)
+        self.activation = fm.activation
+
+    def expect(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        n, J = self.generator.n_joints, self.joints
+        x = self.x
+        x[:n], x[n:2 * n], x[2 * n:3 * n] = q[J], qd[J], tau[J]
+        run_numpy_layers(self.layers, self.activation)
+        return super().expect(q, qd, tau) + self.output @ self.hidden
 
 
 def train_hybrid_residual(model_residual: ModelResidual, train: Runs, trainer: L.Trainer, *,

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import lightning as L
+import numpy as np
 import torch
 from torch import nn
 
@@ -34,6 +35,54 @@ def activate_(h: torch.Tensor, activation: str) -> None:
         h.relu_()
     else:
         nn.functional.silu(h, inplace=True)
+
+
+def activate_numpy_(h: np.ndarray, activation: str) -> None:
+    """`activate_` on a float64 numpy array (the one-sample step's form)."""
+    if activation == "tanh":
+        np.tanh(h, out=h)
+    elif activation == "relu":
+        np.maximum(h, 0.0, out=h)
+    else:  # sigmoid σ = 1/(1 + e^−h); silu h·σ
+        sigmoid = np.reciprocal(1.0 + np.exp(-h))
+        if activation == "silu":
+            np.multiply(h, sigmoid, out=h)
+        else:
+            np.copyto(h, sigmoid)
+
+
+def with_bias(weight: torch.Tensor, bias: torch.Tensor, zero_columns: int = 0) -> np.ndarray:
+    """[weight, 0 (zero_columns), bias] in float64 numpy: the layer of an input ending with a 1."""
+    zeros = torch.zeros(weight.shape[0], zero_columns, dtype=DTYPE)
+    return torch.cat([weight.to(DTYPE), zeros, bias.to(DTYPE)[:, None]], 1).numpy()
+
+
+NumpyLayers = list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # (weights with bias, input, output)
+
+
+def numpy_layers(fm: FeatureMap, x: np.ndarray, out: np.ndarray) -> NumpyLayers:
+    """The folded hidden layers as numpy products on preallocated buffers, from `x` = [x (3n),
+    entries the first layer ignores, 1] to the last hidden layer `out` (H,)."""
+    weights = [with_bias(fm.weights[0], fm.biases[0], zero_columns=len(x) - 1 - fm.weights[0].shape[1])]
+    weights += [with_bias(w, b) for w, b in zip(fm.weights[1:], fm.biases[1:])]
+    inputs = [x] + [np.ones(w.shape[0] + 1) for w in fm.weights[:-1]]  # [h_i, 1]
+    outputs = [h[:-1] for h in inputs[1:]] + [out]
+    return list(zip(weights, inputs, outputs))
+
+
+def run_numpy_layers(layers: NumpyLayers, activation: str) -> None:
+    for weight, x, h in layers:
+        np.dot(weight, x, out=h)
+        activate_numpy_(h, activation)
+
+
+def hidden_layers(fm: FeatureMap, x: torch.Tensor) -> torch.Tensor:
+    """The last hidden layer `(N, H)` of the folded network on inputs x `(N, 3n)` float64."""
+    h = x
+    for w, b in zip(fm.weights, fm.biases):
+        h = torch.addmm(b, h, w.T)
+        activate_(h, fm.activation)
+    return h
 
 
 def fold_features(mlp: nn.Module, feature_scale: torch.Tensor, joints: Sequence[int]) -> FeatureMap:
@@ -88,11 +137,7 @@ class MLPResidual(ResidualGenerator):
                         tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x, qd_next, finite = pattern_inputs(self.joints, q, qd, tau)
         x, qd_next = x.reshape(-1, x.shape[-1]), qd_next.reshape(-1, qd_next.shape[-1])
-        h = x
-        for w, b in zip(fm.weights, fm.biases):
-            h = torch.addmm(b, h, w.T)
-            activate_(h, fm.activation)
-        return torch.cat([h, x, qd_next], -1), finite
+        return torch.cat([hidden_layers(fm, x), x, qd_next], -1), finite
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "joints": self.joints, "hparams": self.hparams(), "state": self.mlp.state_dict()}

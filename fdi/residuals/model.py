@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 
 from fdi import robots
-from fdi.residuals.base import DTYPE, columns
+from fdi.residuals.base import DTYPE, ResidualStream, all_finite, columns
 from fdi.residuals.physics import PhysicsResidual, finite_rows, zero_nonfinite
 from fdi.sim.plant import COULOMB_VELOCITY, Plant, check_substeps
 from fdi.validation import finite_number
@@ -40,10 +41,7 @@ class ModelResidual(PhysicsResidual):
 
     def predict(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
         """θ̇ of all joints one sample later `(B, dof)` from finite states and torques `(B, dof)`."""
-        h = self.dt / self.substeps
-        for _ in range(self.substeps):
-            q, qd = self.plant.step(q, qd, tau, h, None)
-        return qd
+        return self.plant.advance(q, qd, tau, self.dt / self.substeps, self.substeps, None)[1]
 
     def residuals(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
         T = q.shape[-2]
@@ -55,3 +53,34 @@ class ModelResidual(PhysicsResidual):
         J = columns(self.joints)
         r = qd[..., 1:, J].to(DTYPE) - predicted[..., J]
         return r.masked_fill_(~ok.unsqueeze(-1), float("nan"))
+
+    def stream(self) -> "ModelStream":
+        return ModelStream(self)
+
+
+class ModelStream(ResidualStream):
+    """The one-step prediction of one state at a time (`Robot.single()`: the compiled RK4, the
+    kernel `predict` runs on batches); each sample's successor is predicted when it arrives."""
+
+    def __init__(self, generator: ModelResidual) -> None:
+        self.generator = generator
+        self.dynamics = generator.model.single(generator.coulomb_velocity)
+        self.joints = columns(generator.joints)
+        self.not_assessed = np.full(generator.n_joints, np.nan)
+        self.reset()
+
+    def reset(self) -> None:
+        self.started, self.expected = False, None
+
+    def expect(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """θ̇ of the monitored joints expected one sample after the finite sample (q, q̇, τ)."""
+        _, qd_next = self.dynamics.step(q, qd, tau, self.generator.dt, self.generator.substeps)
+        return qd_next[self.joints]
+
+    def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray | None:
+        expected, started, self.started = self.expected, self.started, True
+        finite = all_finite(q) and all_finite(qd) and all_finite(tau)
+        self.expected = self.expect(q, qd, tau) if finite else None
+        if not started:
+            return None
+        return self.not_assessed if expected is None else qd[self.joints] - expected

@@ -22,10 +22,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 
 from fdi import robots
-from fdi.residuals.base import DTYPE, ResidualStream, columns
+from fdi.residuals.base import DTYPE, ResidualStream, all_finite, columns
 from fdi.residuals.physics import PhysicsResidual, finite_rows, zero_nonfinite
 from fdi.sim.plant import COULOMB_VELOCITY, Plant
 from fdi.validation import finite_number
@@ -96,28 +97,37 @@ class MomentumResidual(PhysicsResidual):
 
 
 class MomentumStream(ResidualStream):
-    """The observer's recurrence one sample at a time, the state (r, p, β of the last sample) kept."""
+    """The observer's recurrence one sample at a time, the state (r, p, β of the last sample) kept;
+    p and β of one state by `Robot.single().momentum_terms` (four compiled kernels)."""
 
     def __init__(self, observer: MomentumResidual) -> None:
         self.observer = observer
+        self.dynamics = observer.model.single(observer.coulomb_velocity)
+        self.decay, self.dt = observer.decay.numpy(), observer.dt
+        self.joints = columns(observer.joints)
+        self.not_assessed = np.full(observer.n_joints, np.nan)
         self.reset()
 
     def reset(self) -> None:
-        self.r = torch.zeros(self.observer.model.dof, dtype=DTYPE)
-        self.last: tuple[torch.Tensor, torch.Tensor] | None = None  # p, β of the previous finite sample
+        self.r = np.zeros(self.observer.model.dof)
+        self.last: tuple[np.ndarray, np.ndarray] | None = None  # p, β of the previous finite sample
         self.started = False
 
-    def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor | None:
+    def terms(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """p = M(q)q̇ and β = τ + Cᵀq̇ − g − τ_f `(dof,)` of a finite state (`MomentumResidual.terms`)."""
+        p, drift = self.dynamics.momentum_terms(q, qd)
+        return p, tau + drift
+
+    def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray | None:
         started, self.started = self.started, True
-        finite = bool(torch.isfinite(q).all() and torch.isfinite(qd).all())
-        p, beta = self.observer.terms(q[None], qd[None], tau[None]) if finite else (None, None)
-        last, self.last = self.last, (p[0], beta[0]) if finite and bool(torch.isfinite(tau).all()) else None
+        finite = all_finite(q) and all_finite(qd)
+        p, beta = self.terms(q, qd, tau) if finite else (None, None)
+        last, self.last = self.last, (p, beta) if finite and all_finite(tau) else None
         if not started:
             return None
-        J = columns(self.observer.joints)
         if last is None or not finite:
-            self.r.zero_()
-            return torch.full_like(self.r[J], math.nan)
-        decay = self.observer.decay
-        self.r = decay * self.r + (1 - decay) * ((p[0] - last[0]) / self.observer.dt - last[1])
-        return self.r[J]
+            self.r[:] = 0.0
+            return self.not_assessed
+        decay = self.decay
+        self.r = decay * self.r + (1 - decay) * ((p - last[0]) / self.dt - last[1])
+        return self.r[self.joints]

@@ -96,6 +96,10 @@ class SingleDynamics:
 
     def _call(self, kernel, named: dict, *extra):
         """kernel(model, the arguments as (1, dof) rows, *extra)."""
+        return self._run(named, lambda rows: kernel(*self._model, *rows, *extra))
+
+    def _run(self, named: dict, compute):
+        """compute(the arguments as (1, dof) rows), the arguments checked and copied once."""
         rows = self._rows
         for row, (name, x) in zip(rows, named.items()):
             if np.shape(x) != (self.dof,):
@@ -103,7 +107,7 @@ class SingleDynamics:
                                  f"{', '.join(self.joint_names)}), got {np.shape(x)}")
             row[0] = x
         try:
-            return kernel(*self._model, *rows[:len(named)], *extra)
+            return compute(rows[:len(named)])
         except ValueError:  # a non-finite argument: name it
             for row, name in zip(rows, named):
                 bad = np.flatnonzero(~np.isfinite(row[0]))
@@ -136,6 +140,18 @@ class SingleDynamics:
         """C(q, q̇)ᵀq̇ (dof,), with the C of the Christoffel symbols (Ṁ = C + Cᵀ): the term of the
         generalised-momentum observer's ṗ = τ + Cᵀq̇ − g − τ_f."""
         return self._call(self._kernels.coriolis_transpose, dict(q=q, qd=qd))[0]
+
+    def momentum_terms(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """p = M(q)q̇ and Cᵀq̇ − g − τ_f (dof,) of one state: what the generalised-momentum observer
+        needs (ṗ = τ + Cᵀq̇ − g − τ_f), the four kernels on one copy of the arguments."""
+        k, model, zero = self._kernels, self._model, self._zero
+
+        def terms(rows):
+            q_row, qd_row = rows
+            p = k.mass_matrix(*model, q_row)[0] @ qd_row[0]
+            return p, (k.coriolis_transpose(*model, q_row, qd_row) - k.inverse_dynamics(*model, q_row, zero, zero)
+                       - k.friction(*model, qd_row))[0]
+        return self._run(dict(q=q, qd=qd), terms)
 
     def friction(self, qd) -> np.ndarray:
         """τ_f(q̇) (dof,)."""

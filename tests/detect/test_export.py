@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from fdi.detect.detector import EXPORT_META
+from tests.tolerances import ROUNDING
 
 # Runs in a fresh interpreter where importing fdi fails (an installed fdi is blocked in sys.modules),
 # so loading the program proves it needs torch alone; on the suite's thread count, so that it runs
@@ -56,7 +57,8 @@ def test_export_runs_with_plain_torch_and_reproduces_step(detector, recording, t
     codes, scores, faults, dt, dof = torch.load(tmp_path / "outputs.pt")
     expected_codes, expected_scores = monitor_outputs(detector.monitor(), q, qd, tau)
     assert codes == expected_codes and -1 in codes and 1 in codes
-    torch.testing.assert_close(scores, expected_scores, rtol=0, atol=0, equal_nan=True)  # identical
+    # the export runs the folded constants as torch ops, the Monitor as numpy products: rounding apart
+    torch.testing.assert_close(scores, expected_scores, rtol=0, atol=ROUNDING, equal_nan=True)
     assert (faults, dt, dof) == (detector.faults, detector.dt, detector.dof)
 
 
@@ -72,7 +74,7 @@ def test_export_state_reset_and_metadata(detector, recording, tmp_path):
             scores.append(program.scores.clone())
         expected_codes, expected_scores = monitor_outputs(monitor, q, qd, tau)
         assert codes == expected_codes
-        torch.testing.assert_close(torch.stack(scores), expected_scores, rtol=0, atol=0, equal_nan=True)
+        torch.testing.assert_close(torch.stack(scores), expected_scores, rtol=0, atol=ROUNDING, equal_nan=True)
     assert program.joints == detector.joints and program.n_consecutive == detector.n_consecutive
     with zipfile.ZipFile(tmp_path / "monitor.pt") as archive:
         meta = json.loads(archive.read(next(n for n in archive.namelist() if n.endswith(EXPORT_META))))

@@ -10,6 +10,7 @@ import torch
 from fdi import residuals, robots, sim
 from fdi.detect.detector import Detector
 from fdi.rbf import fit
+from fdi.residuals.mlp_network import ResidualMLP
 from tests.tolerances import ROUNDING, assert_clear_of_threshold, threshold_between
 
 # the stream runs the batched code on one pattern at a time (other kernels): scores agree to rounding
@@ -26,12 +27,24 @@ def runs():
                             faults=[None, sim.LockedJoint(1, start=30), sim.TorqueBias(0, start=20, bias=3.0)])
 
 
+def generator_of(kind: str, arm: robots.Robot, runs) -> residuals.ResidualGenerator:
+    if kind == "model":
+        return residuals.ModelResidual([0, 1], arm, dt=0.01)
+    if kind == "momentum":
+        return residuals.MomentumResidual([0, 1], arm, dt=0.01, gain=30.0)
+    torch.manual_seed(0)  # an untrained correction: what is tested is that both paths compute it alike
+    mlp = ResidualMLP(2, hidden=5, predict_increment=False)
+    fault_free = runs.labels[0] == 0
+    x = torch.cat([runs.q[0, :-1], runs.qd[0, :-1], runs.tau[0]], -1)[fault_free]
+    mlp.fit_normalization(x.float(), 0.1 * runs.qd[0, 1:][fault_free].float())
+    return residuals.HybridResidual([0, 1], arm, dt=0.01, mlp=mlp.eval())
+
+
 @pytest.mark.parametrize("unknown", [False, True], ids=["catalogue", "unknown_rule"])
-@pytest.mark.parametrize("kind", ["model", "momentum"])
+@pytest.mark.parametrize("kind", ["model", "momentum", "hybrid"])
 def test_monitor_matches_detect(kind, unknown, runs):
     arm = robots.load("twolink")
-    generator = (residuals.ModelResidual([0, 1], arm, dt=0.01) if kind == "model"
-                 else residuals.MomentumResidual([0, 1], arm, dt=0.01, gain=30.0))
+    generator = generator_of(kind, arm, runs)
     scale = torch.ones(4, dtype=torch.float64)
     X = generator.features(runs.q, runs.qd, runs.tau, scale).reshape(-1, 4)
     labels = runs.labels.reshape(-1)
