@@ -7,11 +7,11 @@ RBFN patterns: the `Detector`'s features [residual, θ̇] at t+Δt, target one o
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import lightning as L
 import torch
-from torch.utils.data import DataLoader, RandomSampler, TensorDataset
+from torch.utils.data import DataLoader, TensorDataset
 
 from fdi.sim.runs import Runs
 
@@ -31,6 +31,29 @@ def mlp_patterns(runs: Runs, joints: Sequence[int], dtype: torch.dtype = torch.f
     return x.reshape(-1, 3 * len(J)).to(dtype), runs.qd[:, 1:, J].reshape(-1, len(J)).to(dtype)
 
 
+def draws_with_replacement(n: int, count: int, generator: torch.Generator) -> torch.Tensor:
+    """`count` indices in [0, n), drawn as torch's `RandomSampler(replacement=True)` draws them (32 at
+    a time from `generator`), so that the batches are those of a DataLoader over that sampler."""
+    chunks = [torch.randint(high=n, size=(32,), dtype=torch.int64, generator=generator) for _ in range(count // 32)]
+    chunks.append(torch.randint(high=n, size=(count % 32,), dtype=torch.int64, generator=generator))
+    return torch.cat(chunks)
+
+
+class Batches:
+    """Mini-batches `(x[i], y[i])` of given index rows `(steps, batch)`: one gather per step, where a
+    DataLoader indexes and collates each pattern (a third of a training step's time for the MLP)."""
+
+    def __init__(self, x: torch.Tensor, y: torch.Tensor, rows: torch.Tensor) -> None:
+        self.x, self.y, self.rows = x, y, rows
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __iter__(self) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        for i in self.rows:
+            yield self.x[i], self.y[i]
+
+
 def one_hot_targets(labels: torch.Tensor, n_faults: int) -> torch.Tensor:
     """(N, n_faults) float64 targets: column k−1 is 1 where the label is k."""
     return torch.nn.functional.one_hot(labels, n_faults + 1)[:, 1:].double()
@@ -40,7 +63,8 @@ class MLPDataModule(L.LightningDataModule):
     """Fault-free training patterns for `ResidualMLP`, with an optional validation set.
 
     One training epoch is `steps` random mini-batches (drawn with replacement), so that a run of
-    many steps on a few hundred patterns is one epoch with one progress bar, not thousands.
+    many steps on a few hundred patterns is one epoch with one progress bar, not thousands; they are
+    the batches a DataLoader with `RandomSampler(replacement=True)` would give, gathered directly.
     `target`, if given, replaces θ̇(t+Δt) as what the network regresses: a function of the runs
     giving `(B, T−1, j)` per pattern (e.g. what a nominal model mispredicts, for a hybrid residual).
     """
@@ -58,11 +82,10 @@ class MLPDataModule(L.LightningDataModule):
         x, y = mlp_patterns(runs, joints, name=name)
         return (x, y) if target is None else (x, target(runs).reshape(y.shape).to(y.dtype))
 
-    def train_dataloader(self) -> DataLoader:
+    def train_dataloader(self) -> Batches:
         generator = torch.Generator().manual_seed(self.seed)
-        sampler = RandomSampler(range(len(self.x)), replacement=True, num_samples=self.steps * self.batch_size,
-                                generator=generator)
-        return DataLoader(TensorDataset(self.x, self.y), batch_size=self.batch_size, sampler=sampler)
+        rows = draws_with_replacement(len(self.x), self.steps * self.batch_size, generator)
+        return Batches(self.x, self.y, rows.view(self.steps, self.batch_size))
 
     def val_dataloader(self) -> DataLoader | list:
         if self.val is None:

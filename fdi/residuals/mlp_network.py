@@ -39,6 +39,7 @@ class ResidualMLP(L.LightningModule):
         self.net = nn.Sequential(*layers, nn.Linear(sizes[-1], n_joints))
         self.input_norm = Standardizer(3 * n_joints)
         self.target_norm = Standardizer(n_joints)
+        self.automatic_optimization = False  # see training_step (so no trainer gradient clipping)
 
     @property
     def n_joints(self) -> int:
@@ -72,9 +73,22 @@ class ResidualMLP(L.LightningModule):
             raise RuntimeError("ResidualMLP: call fit_normalization(x, qd_next) on the training patterns before fit")
 
     def training_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        """One Adam step, by hand: the steps of Lightning's automatic optimization (zero_grad,
+        backward, step; the same arithmetic) without its closure machinery, a third of the step's time."""
         loss = self._loss(batch)
-        self.log("mlp/train_loss", loss, on_step=True, on_epoch=False, batch_size=len(batch[0]))
+        if self._logged_step():  # Lightning's logging costs more than the step: only where it is written
+            self.log("mlp/train_loss", loss, on_step=True, on_epoch=False, batch_size=len(batch[0]))
+        optimizer = self.optimizers()
+        optimizer.zero_grad()
+        self.manual_backward(loss)
+        optimizer.step()
         return loss
+
+    def _logged_step(self) -> bool:
+        """Whether the trainer writes this step's logs (every `log_every_n_steps`; before the
+        optimizer step, `global_step` counts the steps done)."""
+        every = self.trainer.log_every_n_steps
+        return every > 0 and (self.global_step + 1) % every == 0
 
     def validation_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int) -> None:
         x, qd_next = batch

@@ -1,8 +1,11 @@
+import copy
+
 import lightning as L
 import pytest
 import torch
-from torch.utils.data import DataLoader, TensorDataset
+from torch.utils.data import DataLoader, RandomSampler, TensorDataset
 
+from fdi.data.modules import Batches, draws_with_replacement
 from fdi.residuals import ResidualMLP
 
 
@@ -62,3 +65,38 @@ def test_fit_without_normalization_is_refused(tmp_path):
 def test_bad_sizes_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ResidualMLP(2, **kwargs)
+
+
+def test_batches_are_those_of_a_dataloader_over_a_random_sampler():
+    x, y = pendulum_patterns(300, seed=1)
+    steps, size = 37, 64
+    rows = draws_with_replacement(len(x), steps * size, torch.Generator().manual_seed(5)).view(steps, size)
+    sampler = RandomSampler(range(len(x)), replacement=True, num_samples=steps * size,
+                            generator=torch.Generator().manual_seed(5))
+    reference = list(DataLoader(TensorDataset(x, y), batch_size=size, sampler=sampler))
+    ours = list(Batches(x, y, rows))
+    assert len(ours) == len(reference) == steps
+    for (a, b), (c, d) in zip(ours, reference):
+        assert torch.equal(a, c) and torch.equal(b, d)
+
+
+def test_lightning_training_is_plain_adam_on_the_batches(tmp_path):
+    """The manual optimisation in `training_step` does what a plain torch loop does, bit for bit."""
+    x, y = pendulum_patterns(500, seed=2)
+    rows = draws_with_replacement(len(x), 60 * 32, torch.Generator().manual_seed(0)).view(60, 32)
+    torch.manual_seed(3)
+    model = ResidualMLP(n_joints=1, hidden=8, lr=1e-2)
+    model.fit_normalization(x, y)
+    plain = copy.deepcopy(model)
+    trainer = L.Trainer(max_steps=60, logger=False, enable_progress_bar=False, enable_model_summary=False,
+                        enable_checkpointing=False, default_root_dir=tmp_path)
+    trainer.fit(model, Batches(x, y, rows))
+    optimizer = torch.optim.Adam(plain.parameters(), lr=1e-2)
+    for i in rows:
+        loss = plain._loss((x[i], y[i]))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert trainer.global_step == 60
+    for (name, a), b in zip(model.state_dict().items(), plain.state_dict().values()):
+        assert torch.equal(a, b), name
