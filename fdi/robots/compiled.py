@@ -2,12 +2,15 @@
 
 The kernels (numba) are imported on first use, since importing numba takes about a second and a
 half; `Robot` sends a call to them when nothing needs a gradient (float64 on the CPU), and falls
-back to its torch path, with one warning, when numba cannot be imported.
+back to its torch path, with one warning, when numba cannot be imported. A large batch is split
+over torch's intra-op threads (`call`): the kernels release the GIL and compute each state on its
+own, so the result is the same, bit for bit, whatever the number of threads.
 """
 
 from __future__ import annotations
 
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
@@ -21,6 +24,8 @@ ROTATION, POSITION, MASS, ARMATURE, VISCOUS, COULOMB = 0, 9, 12, 25, 26, 27
 WIDTH = 29  # E_tree (9, row-major), r_tree (3), m, h (3), I about the origin (9), armature, viscous, Coulomb (2)
 
 _kernels = None  # the module once imported; False when numba cannot be imported
+ROWS_PER_THREAD = 128  # below this a thread's share does not pay for the hand-off (~0.1 ms)
+_pool: ThreadPoolExecutor | None = None
 
 
 class Model(NamedTuple):
@@ -65,6 +70,27 @@ def kernels():
                           "torch path", RuntimeWarning, stacklevel=3)
             _kernels = False
     return _kernels or None
+
+
+def call(kernel, model: Model, rows: list[np.ndarray], *extra):
+    """kernel(*model, *rows, *extra) with the states (rows of the first array; the others have as
+    many rows or one) split over `torch.get_num_threads()` threads when there are enough of them."""
+    global _pool
+    batch = rows[0].shape[0]
+    parts = min(torch.get_num_threads(), batch // ROWS_PER_THREAD)
+    if parts < 2:
+        return kernel(*model, *rows, *extra)
+    if _pool is None or _pool._max_workers < parts:
+        _pool = ThreadPoolExecutor(parts, thread_name_prefix="fdi-dynamics")
+    bounds = np.linspace(0, batch, parts + 1).astype(int)
+
+    def part(k: int):
+        share = slice(bounds[k], bounds[k + 1])
+        return kernel(*model, *(r[share] if r.shape[0] == batch else r for r in rows), *extra)
+    results = list(_pool.map(part, range(parts)))
+    if isinstance(results[0], tuple):
+        return tuple(np.concatenate(x) for x in zip(*results))
+    return np.concatenate(results)
 
 
 class SingleDynamics:

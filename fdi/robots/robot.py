@@ -196,7 +196,7 @@ class Robot:
         if coulomb_velocity:
             model = model._replace(world=np.append(model.world[:3], coulomb_velocity))
         try:
-            return getattr(compiled.kernels(), kernel)(*model, *rows, *extra), lead
+            return compiled.call(getattr(compiled.kernels(), kernel), model, rows, *extra), lead
         except ValueError:  # a non-finite argument: name it
             for name, x in zip(given, tensors):
                 check_finite(name, x)
