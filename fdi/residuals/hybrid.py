@@ -24,7 +24,7 @@ from fdi import robots
 from fdi.data.modules import MLPDataModule
 from fdi.residuals.base import DTYPE, FeatureMap, pattern_inputs
 from fdi.residuals.mlp import fold_features, hidden_layers, numpy_layers, run_numpy_layers, with_bias
-from fdi.residuals.mlp_network import ResidualMLP
+from fdi.residuals.mlp_network import ResidualMLP, fit_on_one_thread
 from fdi.residuals.model import ModelResidual, ModelStream
 from fdi.sim.plant import COULOMB_VELOCITY
 from fdi.sim.runs import Runs
@@ -105,7 +105,7 @@ def train_hybrid_residual(model_residual: ModelResidual, train: Runs, trainer: L
 
     dm = MLPDataModule(train, joints, val=val, batch_size=batch_size, steps=steps, seed=seed, target=target)
     mlp.fit_normalization(dm.x, dm.y)
-    trainer.fit(mlp, datamodule=dm)
+    fit_on_one_thread(trainer, mlp, dm)
     h = model_residual.hparams()
     return HybridResidual(joints, model_residual.model, dt=h["dt"], mlp=mlp.eval(), substeps=h["substeps"],
                           coulomb_velocity=h["coulomb_velocity"], source=h["source"])

@@ -19,7 +19,7 @@ from torch import nn
 
 from fdi.data.modules import MLPDataModule
 from fdi.residuals.base import DTYPE, FeatureMap, ResidualGenerator, pattern_inputs
-from fdi.residuals.mlp_network import ResidualMLP
+from fdi.residuals.mlp_network import ResidualMLP, fit_on_one_thread
 from fdi.sim.runs import Runs
 
 FOLDABLE = ("tanh", "sigmoid", "relu", "silu")  # the activations the folded program implements
@@ -160,5 +160,5 @@ def train_mlp_residual(train: Runs, joints: Sequence[int], trainer: L.Trainer, *
                       predict_increment=predict_increment)
     dm = MLPDataModule(train, joints, val=val, batch_size=batch_size, steps=steps, seed=seed)
     mlp.fit_normalization(dm.x, dm.y)
-    trainer.fit(mlp, datamodule=dm)
+    fit_on_one_thread(trainer, mlp, dm)
     return MLPResidual(joints, mlp.eval())

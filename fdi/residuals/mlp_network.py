@@ -100,3 +100,16 @@ class ResidualMLP(L.LightningModule):
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
         return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+
+
+def fit_on_one_thread(trainer: L.Trainer, mlp: ResidualMLP, datamodule: L.LightningDataModule) -> None:
+    """`trainer.fit(mlp, datamodule)` with torch on one intra-op thread (restored after): the ops of
+    such a network on mini-batches are too small to share, and shared they wait on each other; on the
+    2-core machine with its other core busy a step took 13 times as long on 2 threads as on one
+    (the same weights, bit for bit)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        trainer.fit(mlp, datamodule=datamodule)
+    finally:
+        torch.set_num_threads(threads)
