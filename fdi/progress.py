@@ -58,6 +58,13 @@ class Stage:
                      self.total, self.unit,
                      time.perf_counter() - self.started, extra)
 
+    def reports(self, done: int) -> bool:
+        """Whether `update(done)` would show a status: the bar refreshes it at every 1 %, the log at
+        each 10 % (so a caller can skip computing it otherwise)."""
+        if self._bar is not None:
+            return done % max(1, self.total // 100) == 0
+        return 10 * min(done, self.total) // self.total > self._tenths and done < self.total
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
@@ -96,8 +103,10 @@ class StageBar(ProgressBar):
     def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch,
                            batch_idx: int) -> None:
         if self._stage is not None:
-            loss = trainer.callback_metrics.get("train_loss")
-            self._stage.update(self._stage.done + 1, **({} if loss is None else {"loss": float(loss)}))
+            done = self._stage.done + 1
+            # trainer.callback_metrics costs more than a small network's step: read only when shown
+            loss = trainer.callback_metrics.get("train_loss") if self._stage.reports(done) else None
+            self._stage.update(done, **({} if loss is None else {"loss": float(loss)}))
 
     def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if self._stage is not None:
