@@ -12,7 +12,7 @@ Folding, done once from the trained modules:
 
 A sample then costs five matrix-vector products and two element-wise ops. The batched form runs
 them as torch ops; the one-sample form of the eager `Monitor` runs them in numpy (a numpy call on
-these small vectors costs ~0.5 µs, an eager torch op ~2-3 µs), each bias the weight of a constant 1
+these small vectors costs ~1 µs, an eager torch op ~2-3 µs), each bias the weight of a constant 1
 ending its input buffer so that a layer is one product; the exported program (TorchScript) runs the
 torch ops of `StepProgram.score`. All use the same constants; they differ only by the rounding of
 other kernels and summation orders (scores within ~3e-14 of each other on the synthetic detectors
@@ -229,7 +229,7 @@ class StepProgram(nn.Module):
 
     @torch.jit.unused
     def score_numpy(self, c: int) -> list[float]:
-        """`score` in numpy on the same buffers: the eager Monitor's form, 3-4 times faster."""
+        """`score` in numpy on the same buffers: the eager Monitor's form, in about half the time."""
         run_numpy_layers(self.numpy_layers[c], self.activation)
         return self.numpy_head.score(self.numpy_rows[c])
 
