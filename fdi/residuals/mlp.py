@@ -71,6 +71,7 @@ def numpy_layers(fm: FeatureMap, x: np.ndarray, out: np.ndarray) -> NumpyLayers:
 
 
 def run_numpy_layers(layers: NumpyLayers, activation: str) -> None:
+    """Evaluate `numpy_layers` in place: each output buffer gets its layer's activation."""
     for weight, x, h in layers:
         np.dot(weight, x, out=h)
         activate_numpy_(h, activation)

@@ -55,6 +55,13 @@ def test_folding_other_mlp_and_rbfn_shapes(hidden, activation, increment, basis)
     torch.testing.assert_close(f, reference_features(d, q, qd, tau), rtol=0, atol=ROUNDING)
     with torch.no_grad():
         torch.testing.assert_close(d.scores(q, qd, tau), rbfn(f), rtol=0, atol=ROUNDING)
+    monitor = d.monitor()  # its numpy form of the same layers, activation and basis
+    monitor.step(q[0, 0], qd[0, 0], tau[0, 0])
+    stepped = []
+    for t in range(1, q.shape[1]):
+        monitor.step(q[0, t], qd[0, t], tau[0, t])
+        stepped.append(monitor.scores.clone())
+    torch.testing.assert_close(torch.stack(stepped), d.scores(q, qd, tau)[0], rtol=0, atol=ROUNDING)
 
 
 def test_synthetic_faults_are_detected_and_isolated(detector):
