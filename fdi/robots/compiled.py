@@ -25,7 +25,7 @@ WIDTH = 29  # E_tree (9, row-major), r_tree (3), m, h (3), I about the origin (9
 
 _kernels = None  # the module once imported; False when numba cannot be imported
 ROWS_PER_THREAD = 128  # below this a thread's share does not pay for the hand-off (~0.1 ms)
-_pool: ThreadPoolExecutor | None = None
+_pool: tuple[ThreadPoolExecutor, int] | None = None  # the pool and its number of threads
 
 
 class Model(NamedTuple):
@@ -80,14 +80,16 @@ def call(kernel, model: Model, rows: list[np.ndarray], *extra):
     parts = min(torch.get_num_threads(), batch // ROWS_PER_THREAD)
     if parts < 2:
         return kernel(*model, *rows, *extra)
-    if _pool is None or _pool._max_workers < parts:
-        _pool = ThreadPoolExecutor(parts, thread_name_prefix="fdi-dynamics")
+    if _pool is None or _pool[1] < parts:
+        if _pool is not None:
+            _pool[0].shutdown(wait=False)
+        _pool = ThreadPoolExecutor(parts, thread_name_prefix="fdi-dynamics"), parts
     bounds = np.linspace(0, batch, parts + 1).astype(int)
 
     def part(k: int):
         share = slice(bounds[k], bounds[k + 1])
         return kernel(*model, *(r[share] if r.shape[0] == batch else r for r in rows), *extra)
-    results = list(_pool.map(part, range(parts)))
+    results = list(_pool[0].map(part, range(parts)))
     if isinstance(results[0], tuple):
         return tuple(np.concatenate(x) for x in zip(*results))
     return np.concatenate(results)

@@ -41,6 +41,28 @@ def test_single_state_matches_the_batched_torch_path(robot):
         ours = np.stack([getattr(single, name)(*(x[b].numpy() for x in arguments[name])) for b in range(len(q))])
         assert ours.dtype == np.float64
         assert_rel(ours, value, rtol=REORDERED_RTOL, what=name)
+    terms = [single.momentum_terms(q[b].numpy(), qd[b].numpy()) for b in range(len(q))]
+    assert_rel(np.stack([p for p, _ in terms]), torch.einsum("bij,bj->bi", expected["mass_matrix"], qd),
+               rtol=REORDERED_RTOL, what="momentum_terms: p")
+    assert_rel(np.stack([d for _, d in terms]), expected["coriolis_transpose"] - expected["gravity"]
+               - expected["friction"], rtol=REORDERED_RTOL, what="momentum_terms: drift")
+
+
+def test_large_batches_split_over_threads_give_the_same_result():
+    robot = robots.load("puma560")
+    q, qd, _, tau = random_states(robot, 333, seed=4)
+    threads = torch.get_num_threads()
+    try:
+        out = {}
+        for n in (1, 3):
+            torch.set_num_threads(n)
+            out[n] = (robot.forward_dynamics(q, qd, tau), *robot.compiled_rk4(q, qd, tau, 0.0025, 2))
+        qd[300, 4] = float("nan")  # in the last thread's share: still named
+        with pytest.raises(ValueError, match="qd: non-finite value nan at index \\(300, 4\\)"):
+            robot.forward_dynamics(q, qd, tau)
+    finally:
+        torch.set_num_threads(threads)
+    assert all(torch.equal(a, b) for a, b in zip(out[1], out[3]))
 
 
 def test_compiled_batched_calls_match_the_torch_path(robot):
