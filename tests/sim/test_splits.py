@@ -127,7 +127,7 @@ def test_split_cache(tmp_path, test_split):
 def test_unknown_split_and_misspelt_split_field():
     cfg = plain(compose("twolink"))
     with pytest.raises(ConfigError, match=r"data: no split 'nope' in robot config 'twolink'; splits: "
-                                          r"\['fig8', 'mlp', 'rbf_test', 'rbf_train', 'scenario_test', 'scenario_val'\]"):
+                                          r"\['fig8', 'mlp', 'rbf_test', 'rbf_train', 'rbf_val', 'scenario_test', 'scenario_val'\]"):
         sim.make_split(cfg, "nope")
     cfg["data"]["nope"] = {"trajectories": 1, "samples": 2, "windows": 0}
     with pytest.raises(ConfigError, match=r"data.nope: unknown field\(s\) \['windows'\]; known: \['conditions'"):
