@@ -1,10 +1,11 @@
 # @package _global_
 # The Puma 560 detector for ordinary operation (docs/DETECTION.md): the generalized-momentum
-# observer's residual, an RBFN trained on whole runs with faults from any onset, thresholds calibrated on fault-free
-# validation runs, the unknown-fault rule, evaluated on the realistic scenario.
-#   python scripts/train.py experiment=robust_puma560
-# Settings chosen on the validation split (scenario_val, its own seeds and controllers); scenario_test
-# (other controllers, faults outside the catalogue) is reported and chosen on by nothing.
+# observer's residual, an RBFN trained on whole runs with faults from any onset, thresholds
+# calibrated on fault-free validation time, the unknown-fault rule; evaluated on the realistic
+# scenario.   python scripts/train.py experiment=robust_puma560
+# Settings were chosen on the validation split (scenario_val: its own seeds and controllers) at
+# seeds 0, 6, 7; scenario_test (other controllers, faults outside the catalogue) is reported and
+# chosen on by nothing.
 defaults:
   - /robot: puma560
   - override /residual: momentum

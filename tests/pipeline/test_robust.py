@@ -17,7 +17,7 @@ TINY_SCENARIO = [f"robot.data.{split}.{key}={value}" for split, n in (("rbf_trai
                                                                        ("scenario_test", 1))
                  for key, value in (("trajectories", n), ("samples", 100), ("onset", "[0,90]"))] + \
     [f"++robot.data.{split}.motion.{key}={value}".replace("'", "") for split in ("scenario_val", "scenario_test")
-     for key, value in SHORT.items()] + ["robot.data.rbf_train.window=0"]
+     for key, value in SHORT.items()] + ["robot.data.rbf_train.window=0", "robot.data.mlp.window=0", "robot.data.mlp.samples=100"]
 
 
 @pytest.fixture(scope="module")
