@@ -38,13 +38,13 @@ COLUMNS = [
 ]
 
 
-# What each case changes in the robust preset (momentum residual, forward selection): the learned
-# generators get the physics-based ones' input scaling; the SOM's centres are pruned at 1 radius
-# (at the default 0.1 it keeps ~4000 centres and takes minutes per run).
+# What each case changes in the robust preset (momentum residual, SOM pruned at 1 radius): the
+# learned generators get the physics-based ones' input scaling; forward selection stops at 300
+# centres.
 RESIDUAL_OVERRIDES = {"momentum": [], "model": ["~residual.gain"],
                       "mlp": ["~residual.gain", "residual.feature_scale=std", "residual.radii=[2.0,1.0]"],
                       "hybrid": ["~residual.gain"]}
-CENTRE_OVERRIDES = {"fs": [], "som": ["~rbf.max_centers", "rbf.prune_distance=1.0"]}
+CENTRE_OVERRIDES = {"som": [], "fs": ["~rbf.prune_distance", "rbf.max_centers=300"]}
 
 
 def overrides(robot: str, residual: str, centres: str, seed: int) -> list[str]:

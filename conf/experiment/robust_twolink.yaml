@@ -9,7 +9,7 @@
 defaults:
   - /robot: twolink
   - override /residual: momentum
-  - override /rbf: fs
+  - override /rbf: som
 
 robot:
   data:
@@ -43,7 +43,7 @@ residual:
 
 rbf:
   labels: effect           # a fault is a target from where it changes the motion
-  max_centers: 300         # forward selection stops at 300 centres (or earlier, by GCV)
+  prune_distance: 1.0      # merge SOM centres closer than one radius (at 0.1: ~4000 centres, minutes)
 
 detector:
   calibration: {enabled: true, false_alarm_rate: 0.0, unknown_margin: 1.5}
