@@ -34,7 +34,7 @@ from fdi import plots, progress, robots
 from fdi.errors import ConfigError, config_errors
 from fdi.files import CONFIG_FILE, METRICS_FILE, read_cache_entry, write_atomic, write_json
 from fdi.data.modules import RBFDataModule
-from fdi.detect.calibrate import Calibration, calibrate
+from fdi.detect.calibrate import Calibration, calibrate, check_calibration
 from fdi.detect.detector import Detector
 from fdi.detect.metrics import operation_metrics, run_metrics
 from fdi.detect.rule import check_rule
@@ -128,11 +128,7 @@ def check_evaluation(cfg: Mapping) -> None:
         if not (cfg.get("evaluation") or {}).get("validation"):
             raise ConfigError("detector.calibration.enabled needs a validation split (evaluation.validation)")
         with config_errors("detector.calibration."):
-            rate = finite_number("false_alarm_rate", calibration["false_alarm_rate"])
-            if not 0 <= rate < 1:
-                raise ValueError(f"false_alarm_rate must lie in [0, 1), got {rate!r}")
-            if calibration.get("unknown_margin") is not None:
-                finite_number("unknown_margin", calibration["unknown_margin"], above=0)
+            check_calibration(calibration["false_alarm_rate"], calibration.get("unknown_margin"))
 
 
 def check_residual(res: Mapping) -> None:

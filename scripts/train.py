@@ -144,10 +144,9 @@ def main(cfg: DictConfig) -> float:
         if cfg.get("on_job_failure") == "raise":
             raise
         return math.nan
-    for name in pipeline.evaluation_splits(plain):
-        m = metrics["validation" if name == plain["evaluation"]["validation"] else name]
+    for m in (m for m in metrics.values() if isinstance(m, dict) and "split" in m):  # the evaluated splits
         log.info("%s: false alarms in %d/%d runs, missed %s/%d, misisolated %s, delay median %s samples, faults "
-                 "outside the catalogue detected %s/%d", name, m["false_alarm_runs"], m["runs"], m["missed_any"],
+                 "outside the catalogue detected %s/%d", m["split"], m["false_alarm_runs"], m["runs"], m["missed_any"],
                  m["catalogue_runs"], m["misisolated"], m["delay_median_samples"], m["unknown_detected"],
                  m["unknown_runs"])
     log.info("false alarms %d/%d, missed %d, misisolated %d, mean delay %s samples; results in %s",

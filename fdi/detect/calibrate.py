@@ -66,6 +66,15 @@ class Calibration:
         return asdict(self)
 
 
+def check_calibration(false_alarm_rate: float, unknown_margin: float | None) -> tuple[float, float | None]:
+    """The calibration's options as floats; ValueError for a rate outside [0, 1) or a margin <= 0."""
+    rate = finite_number("false_alarm_rate", false_alarm_rate)
+    if not 0.0 <= rate < 1.0:
+        raise ValueError(f"false_alarm_rate must lie in [0, 1), got {false_alarm_rate!r}")
+    margin = None if unknown_margin is None else finite_number("unknown_margin", unknown_margin, above=0.0)
+    return rate, margin
+
+
 def calibrate(scores: torch.Tensor, novelty: torch.Tensor, n_consecutive: int, *, false_alarm_rate: float,
               floor: float, unknown_margin: float | None) -> Calibration:
     """Thresholds from the scores `(R, T, K)` and novelty `(R, T, n)` of R runs, NaN where not
@@ -76,16 +85,13 @@ def calibrate(scores: torch.Tensor, novelty: torch.Tensor, n_consecutive: int, *
     if scores.dim() != 3 or not len(scores):
         raise ValueError(f"calibration needs fault-free runs: scores of shape (runs, patterns, outputs), "
                          f"got {tuple(scores.shape)}")
-    rate = finite_number("false_alarm_rate", false_alarm_rate)
-    if not 0.0 <= rate < 1.0:
-        raise ValueError(f"false_alarm_rate must lie in [0, 1), got {false_alarm_rate!r}")
+    rate, margin = check_calibration(false_alarm_rate, unknown_margin)
     allowed = int(math.floor(rate * len(scores) + 1e-9))
     score_levels = sustained_levels(scores, n_consecutive)
     level = allowed_level(score_levels, allowed)
     threshold = min(max(float(floor), level), THRESHOLD_MAX)
     novelty_level = unknown = None
-    if unknown_margin is not None:
-        margin = finite_number("unknown_margin", unknown_margin, above=0.0)
+    if margin is not None:
         quiet = score_levels <= threshold  # the runs the decision threshold leaves alarm-free
         novelty_level = allowed_level(sustained_levels(novelty[quiet], n_consecutive),
                                       allowed - int((~quiet).sum()))

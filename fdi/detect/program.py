@@ -312,13 +312,14 @@ class ResidualStepProgram:
         n, K = len(self.joints), head.offset.shape[0]
         self.v = np.ones(2 * n + 1)  # [residual, θ̇, 1]
         self.residual, self.qd_now = self.v[:n], self.v[n:2 * n]
-        self.unknown_threshold = spec.unknown_threshold
+        self.unknown = spec.unknown_threshold is not None  # as in StepProgram
+        self.unknown_threshold = math.inf if spec.unknown_threshold is None else spec.unknown_threshold
         self.scores = torch.full((K,), math.nan, dtype=DTYPE)
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.head = HeadStep(head, self.scores.numpy())
         self.novelty_map = with_bias(fm.M[:n], fm.m0[:n]), self.novelty.numpy()
         self.state = [0, 0, 0, 0, 0]
-        self.run_lengths = [0] * (K + (0 if self.unknown_threshold is None else n))
+        self.run_lengths = [0] * (K + (n if self.unknown else 0))
 
     def reset(self) -> None:
         self.stream.reset()
@@ -337,10 +338,9 @@ class ResidualStepProgram:
         self.qd_now[:] = qd[self.joints]
         scores = self.head.score(self.v)
         if all(map(math.isfinite, scores)):  # a NaN residual (pattern not assessable) gives NaN scores
-            unknown = self.unknown_threshold is not None
+            novelty = novelty_into(*self.novelty_map, self.v) if self.unknown else []
             return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                 novelty_into(*self.novelty_map, self.v) if unknown else [],
-                                 self.unknown_threshold if unknown else math.inf)
+                                 novelty, self.unknown_threshold)
         self.state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)

@@ -49,3 +49,15 @@ def test_thresholds_are_calibrated_on_validation_and_recorded(robust):
     assert detector.alarm_names == ["locked_joint0", "locked_joint1", "unknown_joint0", "unknown_joint1"]
     # a target of no false alarm on the validation split's fault-free time is met there
     assert calibration["false_alarm_rate"] == 0 and metrics["validation"]["false_alarm_events"] == 0
+
+
+@pytest.mark.parametrize("override, message", [
+    ("detector.calibration.false_alarm_rate=1.0", r"detector.calibration.false_alarm_rate must lie in \[0, 1\)"),
+    ("detector.calibration.unknown_margin=0", r"detector.calibration.unknown_margin"),
+    ("evaluation.validation=null", r"detector.calibration.enabled needs a validation split"),
+    ("evaluation.test=[scenario_nope]", r"evaluation: split 'scenario_nope' is not in robot.data")])
+def test_bad_calibration_and_evaluation_settings_are_config_errors(override, message):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("train", overrides=["experiment=robust_twolink", override]), resolve=True)
+    with pytest.raises(pipeline.ConfigError, match=message):
+        pipeline.check_config(cfg)
