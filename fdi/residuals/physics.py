@@ -1,7 +1,7 @@
 """Residual generators built on a nominal model of the arm (`fdi.robots.Robot`): what they share
 is the model and how a detector file keeps it.
 
-The file keeps the robot's source (a bundled name or a URDF path), the motor-model switches and
+The file keeps the robot's source (a bundled name or a URDF path), the URDF joints held fixed and
 the nominal parameters themselves (mass, com, inertia, armature, friction) as tensors, so a
 perturbed or identified model comes back exactly; `from_saved` reloads the URDF for the kinematics.
 """
@@ -46,13 +46,13 @@ class PhysicsResidual(ResidualGenerator):
             self.register_buffer(f"nominal_{name}", value.detach().clone(), persistent=True)
 
     def physics_hparams(self) -> dict:
-        return {"source": self.source}
+        return {"source": self.source, "fixed": self.model.fixed_joints}
 
     @classmethod
     def from_saved(cls, joints: list[int], hparams: dict, state: dict) -> "PhysicsResidual":
         hparams = dict(hparams)
-        source = hparams.pop("source")
-        base = robots.load(source)
+        source, fixed = hparams.pop("source"), hparams.pop("fixed", None)  # files before 'fixed': none
+        base = robots.load(source, fixed=fixed)
         model = base.with_parameters(**{name: state[f"nominal_{name}"] for name in PARAMETER_SHAPES})
         generator = cls(joints, model, source=source, **hparams)
         generator.load_state_dict(state)

@@ -69,6 +69,7 @@ class Description:
     effort_limits: np.ndarray        # (n,): inf when not declared
     gravity: np.ndarray              # (3,) in the root link frame
     poses: dict[str, np.ndarray] = field(default_factory=dict)
+    fixed: dict[str, float] = field(default_factory=dict)   # moving joints of the URDF held still
 
     @property
     def prismatic(self) -> tuple[bool, ...]:
@@ -113,7 +114,7 @@ def read(path: Path, fixed: Mapping[str, float] | None = None) -> Description:
         chain = pk.build_chain_from_urdf(xml.encode())
     finally:
         urdf_reflection.on_error = report
-    description = _describe(path, robot, chain, fixed)
+    description = replace(_describe(path, robot, chain, fixed), fixed=fixed)
     params = path.with_suffix(".json")
     return _apply_parameter_file(params, description) if params.is_file() else description
 

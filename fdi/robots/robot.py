@@ -42,6 +42,7 @@ class Robot:
         velocity_limits, effort_limits: (dof,), from URDF <limit>; inf where not specified
             (URDF's required effort/velocity written as 0 counts as not specified).
         poses: dict name -> (dof,) joint values, from the robot's parameter file.
+        fixed_joints: {joint name: value} the URDF's moving joints held still (`load(fixed=...)`).
         gravity_acceleration: (3,) in the root link frame.
         Parameters (see `parameters`, change them with `with_parameters`):
         mass (dof,), com (dof, 3) and inertia (dof, 3, 3) about the COM, each body in its child-link
@@ -68,6 +69,7 @@ class Robot:
         self.effort_limits = t(description.effort_limits)
         self.gravity_acceleration = t(description.gravity)
         self.poses = {name: t(q) for name, q in description.poses.items()}
+        self.fixed_joints = dict(description.fixed)
         self.mass, self.com, self.inertia = t(description.mass), t(description.com), t(description.inertia)
         self.armature, self.viscous = t(description.armature), t(description.viscous)
         self.coulomb = t(description.coulomb)

@@ -1,5 +1,5 @@
 """`+robot=urdf robot.urdf=PATH` end to end on tiny data: derived settings in config.json, radii
-from the data, overrides kept (issue 13)."""
+from the data, overrides kept (issue 13); the `urdf_momentum` preset's detector and its file."""
 
 import json
 from pathlib import Path
@@ -60,3 +60,26 @@ def test_urdf_without_path_and_bad_radii_are_refused(tmp_path):
     with pytest.raises(pipeline.ConfigError, match=r"rbf.radii: expected 6 values .* or 'auto', got 'car'"):
         pipeline.run(config(urdf, tmp_path / "cache", "robot.fdi.radii=car"), tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_urdf_momentum_preset_end_to_end(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(arm_urdf())
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("train", overrides=["experiment=urdf_momentum", f"robot.urdf={urdf}", *TINY,
+                                          "robot.data.rbf_val.trajectories=2", f"cache_dir={tmp_path / 'cache'}"])
+    cfg = OmegaConf.to_container(cfg, resolve=True)
+    metrics = pipeline.run(cfg, tmp_path / "run")
+    detector = Detector.load(tmp_path / "run" / "detector.pt")
+    # the observer's nominal model comes back from the file with the URDF's held joints
+    assert detector.residual.kind == "momentum"
+    assert detector.residual.model.fixed_joints == {"finger_left": 0.01, "finger_right": 0.01, "pan": 0.0}
+    # inputs in standard deviations of the fault-free training patterns; radii 10 (residual), 5 (velocity)
+    robot = json.loads((tmp_path / "run" / "config.json").read_text())["robot"]
+    train = make_split(robot, "rbf_train", seed=cfg["seed"], cache_dir=tmp_path / "cache" / "sim")
+    x = detector.residual.features(train.q, train.qd, train.tau, torch.ones(6, dtype=torch.float64))
+    torch.testing.assert_close(detector.feature_scale, x[train.labels == 0].std(0), rtol=1e-12, atol=0)
+    assert detector.rbfn.radii.tolist() == [10.0] * 3 + [5.0] * 3
+    assert detector.threshold == metrics["calibration"]["threshold"] >= 0.5
+    assert robot["noise"] == {"q": 1e-6, "qd": 1e-4}  # the test runs carry sensor noise
+    assert metrics["test_runs"] == 2 * 7

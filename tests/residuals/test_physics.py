@@ -11,6 +11,7 @@ from fdi import residuals, robots, sim
 from fdi.residuals.momentum import coriolis_transpose
 from fdi.robots.model import ASSETS
 from tests.robots.support import Pinocchio, random_states
+from tests.sim.urdf_arm import arm_urdf
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +81,21 @@ def test_physics_generators_round_trip_and_refuse_bad_settings(twolink):
         residuals.MomentumResidual([0], twolink, dt=0.01, gain=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match=r"monitored joints \[2\] are not joints of"):
         residuals.ModelResidual([2], twolink, dt=0.01)
+
+
+def test_a_urdf_generator_with_held_joints_round_trips(tmp_path):
+    path = tmp_path / "arm.urdf"
+    path.write_text(arm_urdf())
+    held = {"pan": 0.3, "finger_left": 0.01, "finger_right": 0.01}
+    arm = robots.load(path, fixed=held)
+    assert arm.fixed_joints == held and arm.dof == 4
+    runs = sim.simulate(arm, sim.Quintic(start=torch.zeros(1, 4), goal=torch.full((1, 4), 0.5), duration=0.3),
+                        samples=30, dt=0.01)
+    generator = residuals.MomentumResidual([0, 1, 2], arm, dt=0.01, gain=50.0)
+    again = residuals.from_dict(generator.to_dict())
+    assert again.model.fixed_joints == held and again.model.joint_names == arm.joint_names
+    torch.testing.assert_close(again.residuals(runs.q, runs.qd, runs.tau),
+                               generator.residuals(runs.q, runs.qd, runs.tau), rtol=0, atol=0)
 
 
 def test_nonfinite_samples_restart_the_observer(twolink):
