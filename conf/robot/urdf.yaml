@@ -27,25 +27,29 @@ noise: {q: 0.0, qd: 0.0}
 
 faults: null             # null: free-swinging, then locked, for each monitored joint
 
-data:                    # the Puma preset's data sets (conditions null: every fault, then none)
+data:                    # the Puma preset's data sets (conditions null: every fault, then none), with
+                         # joint stops: a falling link, or one it pushes, stops at its joint limits
   mlp:
     trajectories: 810
     samples: 10
     conditions: [none]
     window: [20, 280]
     dither: null         # N·m (null: 2 rad/s² × each joint's mean M_ii)
+    joint_stops: true
   rbf_train:
     trajectories: 15
     samples: 12
     conditions: null
     window: [60, 228]
     onset: 0
+    joint_stops: true
   rbf_test: &rbf_test
     trajectories: 30
     samples: 15
     conditions: null
     window: [60, 225]
     onset: 5
+    joint_stops: true
   rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
 
 fdi:

@@ -82,7 +82,7 @@ from fdi.sim.control import (PID, PROFILES, ComputedTorque, PerRun, Quintic, Seg
                              random_waypoints)
 from fdi.sim.faults import Fault, fault_from_dict
 from fdi.sim.identify import Transitions, identify, load_parameters, save_parameters
-from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, check_dt
+from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, check_dt
 from fdi.sim.recording import read_recording, recording_runs
 from fdi.sim.runs import Runs
 from fdi.sim.simulate import Noise, simulate
@@ -278,17 +278,21 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
                             delay=((W - window) * dt).to(robot.dtype).repeat(reps))
     else:
         reference = Segments(*(x.repeat(reps, *[1] * (x.dim() - 1)) for x in segments[:3]), *segments[3:])
-    runs = simulate(robot, reference, W + samples, dt, controller=controller, faults=run_faults,
-                    fault_names=names, n_catalogue=len(faults), noise=Noise(**noise_cfg),
-                    dither=spec.get("dither", 0.0), mismatch=mismatch, joint_stops=spec.get("joint_stops", False),
-                    feedback=robot_controller.get("feedback", "noise_free"),
-                    substeps=cfg.get("substeps"), coulomb_velocity=cfg.get("coulomb_velocity", COULOMB_VELOCITY),
-                    seed=int(torch.randint(2 ** 62, (1,), generator=generator)), cache_dir=cache_dir,
-                    progress=progress, settings={"split": split, "seed": seed, "split_config": _settled(spec),
-                              # only what this split depends on, so that editing another split or
-                              # the detector settings keeps this split's cache (the plant's
-                              # parameters are part of the key: `nominal` need not be)
-                              "robot_config": {k: v for k, v in cfg.items() if k not in ("data", "fdi", "nominal")}})
+    try:
+        runs = simulate(robot, reference, W + samples, dt, controller=controller, faults=run_faults,
+                        fault_names=names, n_catalogue=len(faults), noise=Noise(**noise_cfg),
+                        dither=spec.get("dither", 0.0), mismatch=mismatch, joint_stops=spec.get("joint_stops", False),
+                        feedback=robot_controller.get("feedback", "noise_free"),
+                        substeps=cfg.get("substeps"), coulomb_velocity=cfg.get("coulomb_velocity", COULOMB_VELOCITY),
+                        seed=int(torch.randint(2 ** 62, (1,), generator=generator)), cache_dir=cache_dir,
+                        progress=progress, settings={"split": split, "seed": seed, "split_config": _settled(spec),
+                                  # only what this split depends on, so that editing another split or
+                                  # the detector settings keeps this split's cache (the plant's
+                                  # parameters are part of the key: `nominal` need not be)
+                                  "robot_config": {k: v for k, v in cfg.items() if k not in ("data", "fdi", "nominal")}})
+    except SimulationError as err:  # a consequence of the split's settings: say which and what helps
+        hint = "" if spec.get("joint_stops") else f"; {where}.joint_stops=true stops the joints at their limits"
+        raise ConfigError(f"{where}: {err}{hint}") from None
     runs = runs.windows(torch.full((len(run_faults),), W), samples)
     if None not in templates:
         return runs

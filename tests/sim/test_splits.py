@@ -155,3 +155,16 @@ def test_config_errors_name_the_field(edit, message):
     edit(cfg)
     with pytest.raises(ConfigError, match=message):
         sim.make_split(cfg, "rbf_test")
+
+
+def test_a_link_falling_past_its_limit_names_the_split_and_the_remedy():
+    cfg = plain(compose("twolink"))
+    cfg["data"]["fall"] = {"trajectories": 3, "samples": 250, "onset": 5,
+                           "conditions": [{"type": "free_swinging", "joint": 1}]}
+    with pytest.raises(ConfigError, match=r"data.fall: run \d, sample \d+ .*joint 1 \(elbow\): position .* beyond the "
+                                          r"joint limits .*; data.fall.joint_stops=true stops the joints at their limits"):
+        sim.make_split(cfg, "fall")
+    cfg["data"]["fall"]["joint_stops"] = True
+    runs = sim.make_split(cfg, "fall")
+    lo, hi = sim.splits.load_robot(cfg).joint_limits[1].tolist()
+    assert lo <= float(runs.q_true[..., 1].min()) and float(runs.q_true[..., 1].max()) <= hi  # the true state
