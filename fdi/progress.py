@@ -2,7 +2,8 @@
 
 On a terminal each stage draws one bar; otherwise (output to a file: a SLURM job, a CI log) it logs a
 line at every tenth of the way, so that a long run's log stays small. `stage()` for the pipeline's own
-loops, `StageBar` for a Lightning `Trainer`, `quiet_third_party()` for the messages a user cannot act on.
+loops, `StageBar` for a Lightning `Trainer`, `quiet_third_party()` for the messages a user cannot
+act on, `log_warnings()` for the rest as log lines.
 """
 
 from __future__ import annotations
@@ -123,3 +124,10 @@ def quiet_third_party() -> None:
     for message in (".*does not have many workers.*", ".*number of training batches.*log_every_n_steps.*",
                     ".*`isinstance\\(treespec, LeafSpec\\)` is deprecated.*"):
         warnings.filterwarnings("ignore", message=message)
+
+
+def log_warnings() -> None:
+    """Warnings (fdi's own: saturated torques, a cache entry recomputed) as one log line each, in
+    place of Python's two stderr lines with the source line of the call."""
+    warnings.formatwarning = lambda message, category, *_args, **_kwargs: f"{category.__name__}: {message}"
+    logging.captureWarnings(True)

@@ -107,6 +107,7 @@ def main(cfg: DictConfig) -> float:
     # print its messages and file them in the run's train.log: without this each line shows twice
     logging.getLogger("lightning").handlers.clear()
     progress.quiet_third_party()
+    progress.log_warnings()
 
     hydra_cfg = HydraConfig.get()
     run_dir = hydra_cfg.runtime.output_dir

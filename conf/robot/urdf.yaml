@@ -6,8 +6,10 @@ urdf: ???                # path of the URDF; fdi's motor model <stem>.json besid
 name: ${fdi.stem:${.urdf}}   # label (run directory, detector): the URDF's file name without .urdf
 tip: null                # link the arm ends at (null: the end of the chain with the most moving joints)
 fixed_joints: null       # {joint: value} held still (null: gripper joints and other branches, at 0)
+armature: true           # the plant's motor model: armature from fdi's parameter file beside the URDF (none without)
+friction: true           # joint friction: that file's, else the URDF's <dynamics damping friction>; false: none
 dt: 0.01                 # 100 Hz
-substeps: 4              # RK4 step 2.5 ms
+substeps: null           # RK4 steps per sample (null: 4, of 2.5 ms, or more where the friction is stiff)
 coulomb_velocity: 0.05   # tanh smoothing of Coulomb friction (rad/s)
 
 reference:               # quintic point-to-point, at rest at both ends, then holding the goal
@@ -51,6 +53,39 @@ data:                    # the Puma preset's data sets (conditions null: every f
     onset: 5
     joint_stops: true
   rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
+  # The realistic scenario (docs/simulation.md), as the Puma preset's: whole 3 s runs, two rest-to-rest
+  # segments after holds, sensor noise, a plant whose last link and friction differ from the model,
+  # computed-torque controllers the other splits do not use, the catalogue's faults and losses of
+  # effectiveness outside it from an onset anywhere. scenario_val: its own seeds and controllers.
+  scenario_test:
+    trajectories: 12
+    samples: 300
+    motion: &urdf_motion {segments: 2, duration: [0.6, 0.9], hold: [0.1, 0.5],
+                          max_displacement: null, min_displacement: null}   # null: 1.0 / 0.2 rad, or less
+    noise: &urdf_noise {q: 1.0e-6, qd: 1.0e-4}
+    plant: &urdf_plant {payload: [0.8, 1.2], friction_scale: [0.7, 1.3]}
+    onset: [0, 270]
+    joint_stops: true
+    conditions: &urdf_conditions   # catalogue: every fault of the catalogue
+      - none
+      - catalogue
+      - {type: loss_of_effectiveness, joint: 1, rho: 0.3}
+      - {type: loss_of_effectiveness, joint: 2, rho: 0.7}
+    controller:
+      - {kp: 64.0, kd: 16.0, nominal: {friction: false}}             # ω = 8 rad/s, no friction feedforward
+      - {kp: 196.0, kd: 28.0, nominal: {perturbation: 0.1, seed: 1}}  # ω = 14, a model 10 % off
+  scenario_val:
+    trajectories: 8
+    samples: 300
+    motion: *urdf_motion
+    noise: *urdf_noise
+    plant: *urdf_plant
+    onset: [0, 270]
+    joint_stops: true
+    conditions: *urdf_conditions
+    controller:
+      - {kp: 144.0, kd: 24.0}                                          # ω = 12
+      - {kp: 81.0, kd: 18.0, nominal: {mass_scale: 0.9}}               # ω = 9, masses 10 % low
 
 fdi:
   joints: null           # monitored joints (null: the first three moving joints)

@@ -9,10 +9,15 @@ so the rest of the pipeline does not know it was derived. What is derived, and f
   its limits: gripper joints (mimic joints, joints mimicked, joints or child links named *finger* or
   *gripper*) and the joints of other branches;
 - `fdi.joints`: the first three moving joints (all when fewer); `faults`: free-swinging and locked
-  for each; every split's `conditions`: every fault, then none;
+  for each; every split's `conditions`: every fault, then none (null), or the word `catalogue` in a
+  list replaced by every fault;
 - motions: `reference.margin` 0.3 rad (prismatic: 10 % of the travel) or less on short joints,
   `min_displacement` / `max_displacement` the Puma preset's 0.8 / 2.6 rad, shrunk to fit the range
-  inside the margin and the URDF's velocity limit (peak speed 1.875·|Δq| / duration);
+  inside the margin and the URDF's velocity limit (peak speed 1.875·|Δq| / duration); a scenario
+  split's segments (`motion` a mapping) likewise, from the Puma preset's 0.2 / 1.0 rad and the
+  shortest segment's duration;
+- `substeps`: RK4 steps of at most 2.5 ms, or shorter where a light joint's friction is stiff
+  (`rk4_substeps`);
 - `controller.kp`, `kd`: ω_n = 0.1 / dt (10 rad/s at 100 Hz), critically damped;
   `torque_limits`: the URDF's `<limit effort>`; where it has none (or 0), TORQUE_FACTOR × the largest
   |g(q) + M(q)·q̈| over POSES random poses inside the limits, q̈ = ± the motions' peak acceleration;
@@ -36,6 +41,7 @@ from pathlib import Path
 import torch
 
 from fdi.sim.control import random_motions
+from fdi.sim.plant import COULOMB_VELOCITY, default_substeps
 from fdi.sim.splits import ConfigError, load_robot, plain
 
 log = logging.getLogger(__name__)
@@ -44,12 +50,16 @@ MONITORED = 3                  # default monitored joints: the first three (the 
 MARGIN = 0.3                   # rad kept from the joint limits by random motions
 PRISMATIC_MARGIN = 0.1         # fraction of a prismatic joint's travel kept from its limits
 DISPLACEMENT = (0.8, 2.6)      # rad: the Puma preset's bounds on |goal − start|
+SEGMENT_DISPLACEMENT = (0.2, 1.0)   # rad: the Puma preset's bounds on a scenario segment's
+CATALOGUE = "catalogue"        # in a split's conditions: every fault of the catalogue, in its order
 PEAK_SPEED = 1.875             # quintic: peak speed = PEAK_SPEED·|Δq| / duration
 PEAK_ACCELERATION = 10 / math.sqrt(3)   # quintic: peak acceleration = this·|Δq| / duration²
 TORQUE_FACTOR = 2.0            # derived torque bound = this × the largest torque the motions need
 POSES = 1000                   # random poses for the torque bound and the dither
 DITHER_ACCELERATION = 2.0      # rad/s²: dither std = this × mean M_ii
 GRIPPER_WORDS = ("finger", "gripper")
+RK4_STABLE = 2.0               # h·λ kept below this (RK4 is stable on the real axis up to 2.79)
+MAX_SUBSTEPS = 64              # derived RK4 substeps per sample at most (16× the default's cost)
 
 
 def experiment_config(cfg: Mapping) -> dict:
@@ -90,6 +100,9 @@ def robot_config(cfg: Mapping) -> dict:
     for split in cfg.get("data", {}).values():
         if isinstance(split, dict) and split.get("conditions") is None:
             split["conditions"] = [*names, "none"]
+        elif isinstance(split, dict) and isinstance(split["conditions"], list) and CATALOGUE in split["conditions"]:
+            at = split["conditions"].index(CATALOGUE)
+            split["conditions"][at:at + 1] = names
 
     reference = cfg.setdefault("reference", {})
     lower, upper = (torch.where(torch.isfinite(x), x, s * math.pi) for x, s in zip(robot.joint_limits.T, (-1, 1)))
@@ -109,7 +122,21 @@ def robot_config(cfg: Mapping) -> dict:
         reference["min_displacement"] = torch.minimum(torch.minimum(reach, room / 2),
                                                       torch.full_like(room, DISPLACEMENT[0])).tolist()
 
+    for split in cfg.get("data", {}).values():
+        motion = split.get("motion") if isinstance(split, dict) else None
+        if isinstance(motion, dict) and isinstance(motion.get("duration"), (int, float, list)):
+            shortest = min(motion["duration"]) if isinstance(motion["duration"], list) else motion["duration"]
+            if motion.get("max_displacement", ...) is None:
+                reach = torch.minimum(torch.minimum(room, robot.velocity_limits * shortest / PEAK_SPEED),
+                                      torch.full_like(room, SEGMENT_DISPLACEMENT[1]))
+                motion["max_displacement"] = reach.tolist()
+            if motion.get("min_displacement", ...) is None:
+                reach = torch.as_tensor(motion.get("max_displacement", reference["max_displacement"]), dtype=room.dtype)
+                motion["min_displacement"] = torch.clamp(reach.expand_as(room), max=SEGMENT_DISPLACEMENT[0]).tolist()
+
     q, _ = random_motions(robot, POSES, torch.Generator().manual_seed(0), reference["margin"])
+    if cfg.get("substeps") is None:
+        cfg["substeps"] = rk4_substeps(robot, q, cfg["dt"], cfg.get("coulomb_velocity", COULOMB_VELOCITY))
     controller = cfg.setdefault("controller", {})
     omega = 0.1 / cfg["dt"]
     if controller.get("kp") is None:
@@ -123,6 +150,33 @@ def robot_config(cfg: Mapping) -> dict:
         inertia = robot.mass_matrix(q).diagonal(dim1=-2, dim2=-1).mean(0)
         mlp["dither"] = (DITHER_ACCELERATION * inertia).tolist()
     return cfg
+
+
+def rk4_substeps(robot, q: torch.Tensor, dt: float, coulomb_velocity: float) -> int:
+    """RK4 steps per sample: the default (steps of at most 2.5 ms), or more where the joint friction
+    is stiff: h·λ ≤ RK4_STABLE for the largest rate λ of M(q)⁻¹·D over the poses `q`, D the friction's
+    slope (viscous, plus the smoothed Coulomb friction's T / coulomb_velocity near rest). ConfigError
+    beyond MAX_SUBSTEPS: a URDF without motor armature can make a light wrist joint's friction too
+    stiff to simulate at a useful speed."""
+    slope = robot.viscous.clone()
+    if coulomb_velocity > 0:
+        slope += robot.coulomb.abs().amax(-1) / coulomb_velocity
+    inverse = torch.linalg.inv(robot.mass_matrix(q))
+    root = slope.sqrt()
+    rate = float(torch.linalg.eigvalsh(root[:, None] * inverse * root).amax())
+    steps = max(default_substeps(dt), math.ceil(dt * rate / RK4_STABLE))
+    if steps > MAX_SUBSTEPS:
+        j = int((slope * inverse.diagonal(dim1=-2, dim2=-1)).amax(0).argmax())
+        raise ConfigError(
+            f"robot.substeps: the friction of joint {j} ({robot.joint_names[j]}: viscous {float(robot.viscous[j]):.3g}, "
+            f"Coulomb {float(robot.coulomb[j].abs().max()):.3g}) against its inertia (rate {rate:.3g} 1/s) needs "
+            f"{steps} RK4 substeps per sample ({steps // default_substeps(dt)}× slower than the default): give the "
+            "URDF a motor model with armature (docs/robots.md), or soften the friction (robot.coulomb_velocity, "
+            "now {:g} rad/s; robot.friction=false), or accept it with robot.substeps={}".format(coulomb_velocity, steps))
+    if steps > default_substeps(dt):
+        log.info("stiff joint friction (rate %.3g 1/s): %d RK4 substeps per sample (step %.3g ms)",
+                 rate, steps, 1e3 * dt / steps)
+    return steps
 
 
 def torque_limits(robot, q: torch.Tensor, max_displacement, duration: float) -> list[float]:

@@ -1,6 +1,7 @@
 """Stage progress for log files: a line per tenth and a closing line, never one per step."""
 
 import logging
+import warnings
 
 import lightning as L
 import torch
@@ -57,3 +58,15 @@ def test_lightning_fit_logs_tenths_not_steps(caplog, tmp_path):
     mine = [r.getMessage() for r in caplog.records if r.name == "fdi.progress"]
     assert len(mine) == 10 and mine[0].startswith("fit: 10 % (20/200 steps") and "loss" in mine[0]
     assert not [r for r in caplog.records if r.name.startswith("lightning")]  # no tips, no accelerator lines
+
+
+def test_warnings_become_one_log_line(caplog, monkeypatch):
+    monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)  # restored after the test
+    progress.log_warnings()
+    try:
+        with caplog.at_level(logging.WARNING, logger="py.warnings"), warnings.catch_warnings():
+            warnings.simplefilter("always")
+            warnings.warn("simulate: 3 of 40 commanded torques saturated", stacklevel=1)
+    finally:
+        logging.captureWarnings(False)
+    assert [r.getMessage() for r in caplog.records] == ["UserWarning: simulate: 3 of 40 commanded torques saturated"]

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from fdi import sim
 from fdi.sim import ConfigError, load_robot
 from fdi.sim.control import random_motions
 from fdi.sim.derive import POSES, TORQUE_FACTOR, experiment_config, robot_config
@@ -136,3 +137,26 @@ def test_panda_from_example_robot_data():
     assert cfg["controller"]["torque_limits"] == [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
     # joint 4's range [-3.0718, -0.0698] rad less 2 × 0.3 rad margin bounds its displacement
     assert cfg["reference"]["max_displacement"][3] == pytest.approx(3.0020 - 0.6, abs=1e-12)
+
+
+def test_substeps_follow_the_friction_stiffness(tmp_path):
+    """A light wrist with friction: at 4 RK4 substeps (2.5 ms) it chatters near rest, 3 mrad off a
+    reference of 4 × the derived substeps; the derived number stays within 1e-5 rad of it. Stiffer
+    still is a config error that says what to change."""
+    stiff = tmp_path / "arm.urdf"
+    stiff.write_text(arm_urdf().replace('velocity="3"/></joint>', 'velocity="3"/><dynamics damping="1" friction="0.4"/>'
+                                        '</joint>'))
+    assert derive(stiff, substeps=4)["substeps"] == 4  # a set value wins
+    cfg = derive(stiff)
+    steps = cfg["substeps"]
+    assert 4 < steps <= 16
+    robot = load_robot(cfg)
+    start = torch.tensor([[0.0, 0.3, -0.5, 1.0]], dtype=torch.float64)
+    ref = sim.Quintic(start, -start, 0.5)
+    fine, derived, default = (sim.simulate(robot, ref, 60, 0.01, substeps=n) for n in (4 * steps, steps, 4))
+    assert (derived.q_true - fine.q_true).abs().max() < 1e-5 < 1e-3 < (default.q_true - fine.q_true).abs().max()
+    heavy = tmp_path / "heavy.urdf"
+    heavy.write_text(stiff.read_text().replace('damping="1" friction="0.4"', 'damping="50" friction="20"'))
+    with pytest.raises(ConfigError, match=r"robot.substeps: the friction of joint 3 \(j3: viscous 50, Coulomb 20\) .* "
+                                          r"accept it with robot.substeps=\d+"):
+        derive(heavy)

@@ -1,0 +1,42 @@
+# @package _global_
+# Any serial arm from its URDF, for ordinary operation (docs/robots.md): the robust presets' detector
+# (docs/DETECTION.md) on the URDF config's scenario splits.   python scripts/train.py experiment=robust_urdf robot.urdf=PATH
+# The momentum observer's residual; an RBFN trained on whole runs with the catalogue's faults from
+# any onset, under the robot's controller and one the scenario splits do not use; thresholds
+# calibrated on scenario_val's fault-free time; the unknown-fault rule; scenario_test reported.
+defaults:
+  - /robot: urdf
+  - override /residual: momentum
+  - override /rbf: som
+
+robot:
+  data:
+    rbf_train:
+      trajectories: 12
+      samples: 300
+      window: 0            # whole runs
+      motion: ${robot.data.scenario_test.motion}
+      noise: ${robot.data.scenario_test.noise}
+      plant: ${robot.data.scenario_test.plant}
+      onset: [0, 270]
+      conditions: [none, catalogue]
+      controller:
+        - {kp: 100.0, kd: 20.0}
+        - {kp: 36.0, kd: 12.0, nominal: {mass_scale: 1.1}}   # ω = 6 rad/s, masses 10 % high
+    scenario_val:
+      trajectories: 20     # 20 fault-free runs for the calibration
+
+residual:
+  gain: 100.0
+  radii: [10.0, 5.0]
+
+rbf:
+  labels: effect
+  prune_distance: 1.0
+
+detector:
+  calibration: {enabled: true, false_alarm_rate: 0.0, unknown_margin: 1.5}
+
+evaluation:
+  validation: scenario_val
+  test: [scenario_test]
