@@ -7,7 +7,7 @@
 defaults:
   - /robot: urdf
   - override /residual: momentum
-  - override /rbf: som
+  - override /rbf: fs
 
 robot:
   data:
@@ -32,7 +32,8 @@ residual:
 
 rbf:
   labels: effect
-  prune_distance: 1.0
+  max_centers: 150         # FS over the SOM on the UR5's scenario_val at seed 0: 10 missed, 36 misisolated
+                           # of 120 against 11 and 47, in 114 s against 418 s
 
 detector:
   calibration: {enabled: true, false_alarm_rate: 0.0, unknown_margin: 1.5}

@@ -93,8 +93,10 @@ def calibrate(scores: torch.Tensor, novelty: torch.Tensor, n_consecutive: int, *
     novelty_level = unknown = None
     if margin is not None:
         quiet = score_levels <= threshold  # the runs the decision threshold leaves alarm-free
-        novelty_level = allowed_level(sustained_levels(novelty[quiet], n_consecutive),
-                                      allowed - int((~quiet).sum()))
+        # an unmet target (more loud runs than allowed) leaves the unknown rule no alarm to spend;
+        # with no quiet run at all, its threshold comes from every run
+        novelty_level = allowed_level(sustained_levels(novelty[quiet] if quiet.any() else novelty, n_consecutive),
+                                      max(0, allowed - int((~quiet).sum())))
         unknown = margin * novelty_level if novelty_level > 0 else None
     return Calibration(threshold=threshold, unknown_threshold=unknown, score_level=level,
                        novelty_level=novelty_level, runs=len(scores), false_alarm_rate=rate,

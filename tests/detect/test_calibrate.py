@@ -40,6 +40,14 @@ def test_floor_margin_and_unreachable_target():
     assert (c.threshold, c.score_level, c.unknown_threshold) == (0.5, pytest.approx(0.2), pytest.approx(3.0))
     c = calibrate(scores + 1.0, novelty, 3, false_alarm_rate=0.0, floor=0.5, unknown_margin=None)
     assert not c.met and c.threshold < 1 and c.unknown_threshold is None
+    # unmet, with the unknown rule: its threshold holds every run's novelty (none quiet to spend on)
+    c = calibrate(scores + 1.0, novelty, 3, false_alarm_rate=0.0, floor=0.5, unknown_margin=1.5)
+    assert not c.met and c.unknown_threshold == pytest.approx(3.0)
+    loud = scores.clone()
+    loud[0] += 1.0  # one loud run of three, one allowed (rate 0.4): the unknown rule is set on the other two
+    novelty[1:] = 1.0
+    c = calibrate(loud, novelty, 3, false_alarm_rate=0.4, floor=0.5, unknown_margin=2.0)
+    assert c.met and c.unknown_threshold == pytest.approx(2.0)
     with pytest.raises(ValueError, match="false_alarm_rate must lie in"):
         calibrate(scores, novelty, 3, false_alarm_rate=1.0, floor=0.5, unknown_margin=None)
     with pytest.raises(ValueError, match="calibration needs fault-free runs"):

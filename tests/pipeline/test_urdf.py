@@ -12,6 +12,7 @@ from omegaconf import OmegaConf
 from fdi import Detector, pipeline
 from fdi.sim import make_split
 from fdi.sweep import register_resolvers
+from tests.pipeline.test_robust import TINY_SCENARIO
 from tests.pipeline.test_train import ROOT, WINDOWS
 from tests.sim.urdf_arm import arm_urdf
 
@@ -83,3 +84,21 @@ def test_urdf_momentum_preset_end_to_end(tmp_path):
     assert detector.threshold == metrics["calibration"]["threshold"] >= 0.5
     assert robot["noise"] == {"q": 1e-6, "qd": 1e-4}  # the test runs carry sensor noise
     assert metrics["test_runs"] == 2 * 7
+
+
+def test_robust_urdf_preset_on_the_scenario_splits(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(arm_urdf())
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("train", overrides=["experiment=robust_urdf", f"robot.urdf={urdf}", *TINY, *TINY_SCENARIO,
+                                          f"cache_dir={tmp_path / 'cache'}"])
+    metrics = pipeline.run(OmegaConf.to_container(cfg, resolve=True), tmp_path / "run")
+    robot = json.loads((tmp_path / "run" / "config.json").read_text())["robot"]
+    # the catalogue's six faults and two losses of effectiveness outside it, derived for the arm
+    assert robot["data"]["scenario_test"]["conditions"][1:7] == [f"{kind}_joint{j}" for kind in ("free_swinging", "locked")
+                                                                  for j in range(3)]
+    test = make_split(robot, "scenario_test", seed=0, cache_dir=tmp_path / "cache" / "sim")
+    assert test.n_catalogue == 6 and len(test.fault_names) == 9
+    assert metrics["validation"]["split"] == "scenario_val" and metrics["scenario_test"]["runs"] == len(test)
+    detector = Detector.load(tmp_path / "run" / "detector.pt")
+    assert detector.unknown_threshold == metrics["calibration"]["unknown_threshold"] > 0

@@ -160,3 +160,21 @@ def test_substeps_follow_the_friction_stiffness(tmp_path):
     with pytest.raises(ConfigError, match=r"robot.substeps: the friction of joint 3 \(j3: viscous 50, Coulomb 20\) .* "
                                           r"accept it with robot.substeps=\d+"):
         derive(heavy)
+
+
+def test_scenario_split_segments_and_conditions(urdf):
+    scenario = {"trajectories": 1, "samples": 300, "onset": [0, 270], "joint_stops": True,
+                "motion": {"segments": 2, "duration": [0.6, 0.9], "hold": [0.1, 0.5],
+                           "max_displacement": None, "min_displacement": None},
+                "conditions": ["none", "catalogue", {"type": "loss_of_effectiveness", "joint": 1, "rho": 0.3}]}
+    cfg = derive(urdf, data={**BASE["data"], "scenario_test": scenario})
+    split = cfg["data"]["scenario_test"]
+    assert split["conditions"][:2] == ["none", "free_swinging_joint0"] and len(split["conditions"]) == 8
+    assert split["conditions"][-1] == {"type": "loss_of_effectiveness", "joint": 1, "rho": 0.3}
+    # 1 rad, or what the velocity limits (2, 2, 1, 3 rad/s) allow in the shortest segment: limit · 0.6 s / 1.875
+    assert split["motion"]["max_displacement"] == pytest.approx([0.64, 0.64, 0.32, 0.96], rel=1e-12)
+    assert split["motion"]["min_displacement"] == pytest.approx([0.2] * 4, rel=1e-12)
+    runs = sim.make_split(cfg, "scenario_test")
+    assert runs.fault_names[-1] == "loss_of_effectiveness0.3_joint1" and runs.n_catalogue == 6
+    fault_free = runs.qd_true[runs.fault_class == 0]
+    assert bool((fault_free.abs().amax((0, 1)) <= torch.tensor([2.0, 2.0, 1.0, 3.0]) + 1e-9).all())  # the limits
