@@ -86,9 +86,11 @@ def robot_config(cfg: Mapping) -> dict:
     if cfg.get("fixed_joints") is None:
         cfg["fixed_joints"] = held_joints(path, tip)
     robot = load_robot(cfg)
-    log.info("%s: %d moving joints %s; held fixed: %s; motor model: %s", path, robot.dof, list(robot.joint_names),
-             cfg["fixed_joints"] or "none", "fdi parameter file" if path.with_suffix(".json").is_file()
-             else "URDF only (no armature, friction from <dynamics>)")
+    motor = "fdi parameter file" if path.with_suffix(".json").is_file() else \
+        "URDF only (no armature, friction from <dynamics>)"
+    switched = [f"robot.{k}=false" for k in ("armature", "friction") if not cfg.get(k, True)]
+    log.info("%s: %d moving joints %s; held fixed: %s; motor model: %s%s", path, robot.dof, list(robot.joint_names),
+             cfg["fixed_joints"] or "none", motor, f", with {' and '.join(switched)}" if switched else "")
     fdi = cfg.setdefault("fdi", {})
     if fdi.get("joints") is None:
         fdi["joints"] = list(range(min(MONITORED, robot.dof)))
