@@ -45,6 +45,8 @@ resume: false
 
 detector:
   threshold: 0.5   # an output above it counts towards the N-consecutive rule (calibrated: the lowest allowed)
+  residual_gate: null   # or g: the outputs count only where some monitored joint's |residual / spread|
+                        # reaches g (a fault must show in the residual; fdi/detect/rule.py)
   calibration:     # thresholds from the validation split's fault-free runs (fdi/detect/calibrate.py)
     enabled: false
     false_alarm_rate: 0.0   # share of those runs allowed a false alarm

@@ -37,7 +37,7 @@ from fdi.data.modules import RBFDataModule
 from fdi.detect.calibrate import Calibration, calibrate, check_calibration
 from fdi.detect.detector import Detector
 from fdi.detect.metrics import operation_metrics, run_metrics
-from fdi.detect.rule import check_rule
+from fdi.detect.rule import check_rule, evident_scores
 from fdi.detect.spec import DetectorSpec
 from fdi.models.classifier import RBFClassifier
 from fdi.rbf.callbacks import FSCallback, GRRCallback, LRRCallback, SOMCallback
@@ -107,6 +107,9 @@ def check_config(cfg: Mapping) -> None:
         raise ConfigError(f"rbf.labels: {rbf['labels']!r} is not one of {list(LABELS)}")
     with config_errors("robot.fdi.n_consecutive / detector.threshold: "):
         check_rule(fdi_cfg["n_consecutive"], cfg["detector"]["threshold"])
+    if cfg["detector"].get("residual_gate") is not None:
+        with config_errors():
+            finite_number("detector.residual_gate", cfg["detector"]["residual_gate"], above=0)
     check_evaluation(cfg)
 
 
@@ -385,7 +388,8 @@ def calibrated(detector: Detector, runs: Runs, options: Mapping) -> tuple[Detect
     as the lowest decision threshold, `false_alarm_rate` a share of all the runs."""
     detection = detector.detect(runs.q, runs.qd, runs.tau)
     faulty = (runs.labels != 0).unsqueeze(-1)  # a fault acts: not fault-free time, skipped like a NaN
-    scores, novelty = detection.scores.masked_fill(faulty, math.nan), detection.novelty.masked_fill(faulty, math.nan)
+    novelty = detection.novelty.masked_fill(faulty, math.nan)
+    scores = evident_scores(detection.scores, detection.novelty, detector.residual_gate).masked_fill(faulty, math.nan)
     result = calibrate(scores, novelty, detector.n_consecutive, false_alarm_rate=options["false_alarm_rate"],
                        floor=detector.threshold, unknown_margin=options.get("unknown_margin"))
     if not result.met:
@@ -419,7 +423,8 @@ def run(cfg: Mapping, run_dir: str | os.PathLike) -> dict:
     fdi_cfg = cfg["robot"]["fdi"]
     spec = DetectorSpec(robot=cfg["robot"]["name"], dof=test.q.shape[-1], joints=generator.joints, dt=test.dt,
                         faults=test.fault_names[1:], n_consecutive=fdi_cfg["n_consecutive"],
-                        threshold=cfg["detector"]["threshold"], joint_names=test.joint_names)
+                        threshold=cfg["detector"]["threshold"], joint_names=test.joint_names,
+                        residual_gate=cfg["detector"].get("residual_gate"))
     detector = Detector(generator, classifier.rbfn, scale, spec, config=cfg)
     validation = (cfg.get("evaluation") or {}).get("validation")
     calibration = None

@@ -188,11 +188,11 @@ class Detector(nn.Module):
         return s.masked_fill_(~assessed, math.nan), novelty.masked_fill_(~assessed, math.nan)
 
     def alarms(self, scores: torch.Tensor, novelty: torch.Tensor | None = None) -> torch.Tensor:
-        """The decision rule on scores `(..., T, n_faults)` (and, with the unknown-fault rule, the
-        novelty `(..., T, n)` of `detect`): 0 = none, k = `alarm_names[k − 1]` declared, −1 where a
-        score row is not finite (not assessed; the run lengths skip it)."""
+        """The decision rule on scores `(..., T, n_faults)` (and, with the unknown-fault rule or the
+        residual gate, the novelty `(..., T, n)` of `detect`): 0 = none, k = `alarm_names[k − 1]`
+        declared, −1 where a score row is not finite (not assessed; the run lengths skip it)."""
         return decide(scores, self.n_consecutive, self.threshold, valid=torch.isfinite(scores).all(-1),
-                      novelty=novelty, unknown_threshold=self.unknown_threshold)
+                      novelty=novelty, unknown_threshold=self.unknown_threshold, residual_gate=self.residual_gate)
 
     @property
     def alarm_names(self) -> list[str]:

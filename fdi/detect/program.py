@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fdi.detect.rule import NOT_ASSESSED, step_decision
+from fdi.detect.rule import NOT_ASSESSED, is_evident, step_decision
 from fdi.detect.spec import DetectorSpec
 from fdi.residuals.base import FeatureMap, ResidualStream
 from fdi.residuals.mlp import activate_, numpy_layers, run_numpy_layers, with_bias
@@ -187,6 +187,8 @@ class StepProgram(nn.Module):
         # the unknown-fault rule: novelty = |residual inputs| = |M[:n]·V + m0[:n]|, n more run lengths
         self.unknown = spec.unknown_threshold is not None
         self.unknown_threshold = math.inf if spec.unknown_threshold is None else spec.unknown_threshold
+        self.gated = spec.residual_gate is not None  # the residual gate reads the same novelty
+        self.residual_gate = 0.0 if spec.residual_gate is None else spec.residual_gate
         self.N, self.n0 = fm.M[:n].contiguous(), fm.m0[:n].clone()
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.no_novelty = []
@@ -265,14 +267,15 @@ class StepProgram(nn.Module):
             for s in scores:
                 finite = finite and math.isfinite(s)
             if finite:
-                if not self.unknown:
+                if not (self.unknown or self.gated):
                     novelty = self.no_novelty
                 elif torch.jit.is_scripting():
                     novelty = self.novelty_of(c)
                 else:
                     novelty = self.novelty_numpy(c)
+                evident = not self.gated or is_evident(novelty, self.residual_gate)
                 return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                     novelty, self.unknown_threshold)
+                                     novelty if self.unknown else self.no_novelty, self.unknown_threshold, evident)
         state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)
@@ -314,6 +317,8 @@ class ResidualStepProgram:
         self.residual, self.qd_now = self.v[:n], self.v[n:2 * n]
         self.unknown = spec.unknown_threshold is not None  # as in StepProgram
         self.unknown_threshold = math.inf if spec.unknown_threshold is None else spec.unknown_threshold
+        self.gated = spec.residual_gate is not None
+        self.residual_gate = 0.0 if spec.residual_gate is None else spec.residual_gate
         self.scores = torch.full((K,), math.nan, dtype=DTYPE)
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.head = HeadStep(head, self.scores.numpy())
@@ -338,9 +343,10 @@ class ResidualStepProgram:
         self.qd_now[:] = qd[self.joints]
         scores = self.head.score(self.v)
         if all(map(math.isfinite, scores)):  # a NaN residual (pattern not assessable) gives NaN scores
-            novelty = novelty_into(*self.novelty_map, self.v) if self.unknown else []
+            novelty = novelty_into(*self.novelty_map, self.v) if self.unknown or self.gated else []
+            evident = not self.gated or is_evident(novelty, self.residual_gate)
             return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                 novelty, self.unknown_threshold)
+                                 novelty if self.unknown else [], self.unknown_threshold, evident)
         self.state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)

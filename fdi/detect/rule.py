@@ -12,11 +12,18 @@ is declared, joint i whose novelty has stayed above the unknown threshold for N 
 declared an unknown fault at that joint, code `n_faults + 1 + i` (largest novelty first), so that
 an RBFN whose outputs are near zero away from its training data cannot hide a large residual.
 
+Residual evidence: with a `residual_gate`, a catalogue output counts as above the threshold only
+at patterns where some monitored joint's novelty reaches the gate (`evident_scores`): a fault must
+show in the residual, so that outputs which rise with the velocities alone, where the RBFN saw no
+fault-free data, cannot declare one.
+
 Patterns that could not be assessed (a non-finite input, see `fdi.detect.detector`) are given as
 `valid = False`: they leave every run length as it was (neither advance nor reset) and their alarm
 is `NOT_ASSESSED` (−1). The N consecutive outputs are thus counted over the assessed patterns.
 """
 
+
+import math
 
 import torch
 
@@ -65,15 +72,36 @@ def _step_outputs(values: list[float], run_lengths: list[int], first: int, n_con
 
 
 def step_decision(scores: list[float], run_lengths: list[int], n_consecutive: int, threshold: float,
-                  novelty: list[float], unknown_threshold: float) -> int:
+                  novelty: list[float], unknown_threshold: float, evident: bool = True) -> int:
     """`decide` for one assessed sample on Python numbers, updating `run_lengths` (the K outputs',
     then the len(novelty) joints') in place; returns the alarm code. `novelty` is empty without
-    the unknown-fault rule. TorchScript-compatible (the export uses it)."""
-    alarm = _step_outputs(scores, run_lengths, 0, n_consecutive, threshold)
+    the unknown-fault rule; `evident`: whether the residual gate lets the catalogue outputs count
+    (`is_evident`). TorchScript-compatible (the export uses it)."""
+    alarm = _step_outputs(scores, run_lengths, 0, n_consecutive, threshold if evident else math.inf)
     unknown = _step_outputs(novelty, run_lengths, len(scores), n_consecutive, unknown_threshold)
     if alarm == 0 and unknown > 0:
         alarm = len(scores) + unknown
     return alarm
+
+
+def is_evident(novelty: list[float], residual_gate: float) -> bool:
+    """Whether one pattern's novelty reaches the residual gate (any joint). TorchScript-compatible."""
+    for value in novelty:
+        if value >= residual_gate:
+            return True
+    return False
+
+
+def evident_scores(scores: torch.Tensor, novelty: torch.Tensor, residual_gate: float | None) -> torch.Tensor:
+    """`scores` `(..., T, K)` with the patterns whose largest novelty `(..., T, n)` is below the
+    residual gate set to 0 (below any threshold); NaN patterns stay NaN; as they are without a gate."""
+    if residual_gate is None:
+        return scores
+    if novelty is None or novelty.shape[:-1] != scores.shape[:-1]:
+        raise ValueError(f"novelty: expected shape {tuple(scores.shape[:-1])} + (joints,) with a residual_gate, "
+                         f"got {None if novelty is None else tuple(novelty.shape)}")
+    quiet = (novelty < residual_gate).all(-1, keepdim=True) & ~torch.isnan(scores)
+    return scores.masked_fill(quiet, 0.0)
 
 
 def run_lengths(above: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
@@ -92,20 +120,22 @@ def run_lengths(above: torch.Tensor, valid: torch.Tensor | None = None) -> torch
 
 def decide(scores: torch.Tensor, n_consecutive: int, threshold: float = 0.5,
            valid: torch.Tensor | None = None, novelty: torch.Tensor | None = None,
-           unknown_threshold: float | None = None) -> torch.Tensor:
+           unknown_threshold: float | None = None, residual_gate: float | None = None) -> torch.Tensor:
     """Alarms `(..., T)` int64 from classifier outputs `(..., T, K)` under the N-consecutive rule.
 
     `valid` `(..., T)` bool marks the assessed patterns; the others get `NOT_ASSESSED` and leave the
     run lengths unchanged. Without it every pattern counts (a NaN output resets its run).
     `novelty` `(..., T, n)` and `unknown_threshold`: the unknown-fault rule (module docstring),
-    codes K + 1 .. K + n.
+    codes K + 1 .. K + n; `residual_gate` (with `novelty`): the residual evidence the catalogue
+    outputs need.
     """
     check_rule(n_consecutive, threshold)
     check_trailing_shape("scores", scores, (None, None))
     if valid is not None and valid.shape != scores.shape[:-1]:
         raise ValueError(f"valid: expected shape {tuple(scores.shape[:-1])} (scores without the "
                          f"output dimension), got {tuple(valid.shape)}")
-    alarms = choose_alarm(run_lengths(scores > threshold, valid), scores, n_consecutive)
+    alarms = choose_alarm(run_lengths(evident_scores(scores, novelty, residual_gate) > threshold, valid), scores,
+                          n_consecutive)
     if unknown_threshold is not None:
         if novelty is None or novelty.shape[:-1] != scores.shape[:-1]:
             raise ValueError(f"novelty: expected shape {tuple(scores.shape[:-1])} + (joints,) with an "

@@ -9,8 +9,8 @@ from fdi.detect.rule import check_rule
 from fdi.validation import finite_number, integer
 
 FIELDS = ("robot", "dof", "joints", "joint_names", "dt", "faults", "n_consecutive", "threshold",
-          "unknown_threshold")
-OPTIONAL = {"joint_names": None, "unknown_threshold": None}  # absent from older files
+          "unknown_threshold", "residual_gate")
+OPTIONAL = {"joint_names": None, "unknown_threshold": None, "residual_gate": None}  # absent from older files
 
 
 @dataclass(frozen=True)
@@ -21,7 +21,8 @@ class DetectorSpec:
     the rule (a fault is declared after N consecutive outputs above the threshold);
     unknown_threshold: None, or the residual input magnitude (feature units, |residual /
     feature_scale|) above which N consecutive patterns declare an unknown fault at that joint
-    (`fdi.detect.rule`), named `unknown_names`."""
+    (`fdi.detect.rule`), named `unknown_names`; residual_gate: None, or the residual input
+    magnitude (same units) that some monitored joint must reach for the catalogue outputs to count."""
 
     robot: str
     dof: int
@@ -32,6 +33,7 @@ class DetectorSpec:
     threshold: float = 0.5
     joint_names: tuple[str, ...] | None = None
     unknown_threshold: float | None = None
+    residual_gate: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, str) or not self.robot:
@@ -51,6 +53,8 @@ class DetectorSpec:
         if self.unknown_threshold is not None:
             set_(self, "unknown_threshold", finite_number("Detector: unknown_threshold", self.unknown_threshold,
                                                           above=0.0))
+        if self.residual_gate is not None:
+            set_(self, "residual_gate", finite_number("Detector: residual_gate", self.residual_gate, above=0.0))
         if self.joint_names is not None:
             names = tuple(str(n) for n in self.joint_names)
             if len(names) != self.dof or len(set(names)) != self.dof:

@@ -60,6 +60,32 @@ def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detec
         assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
 
 
+@pytest.mark.parametrize("unknown", [False, True], ids=["gate", "gate_and_unknown_rule"])
+def test_monitor_and_export_agree_with_detect_under_the_residual_gate(detector, recording, unknown, tmp_path):
+    plain = detector.detect(recording["q"], recording["qd"], recording["tau"])
+    novelty = plain.novelty
+    # a gate among the residuals of the patterns whose outputs pass the threshold: it holds some
+    gate = threshold_between(novelty.amax(-1)[plain.scores.amax(-1) > detector.threshold], 0.1, 0.5)
+    d = Detector(detector.residual, detector.rbfn, detector.feature_scale,
+                 replace(detector.spec, residual_gate=gate,
+                         unknown_threshold=threshold_between(novelty, 0.5, 0.8) if unknown else None))
+    batch = d.detect(recording["q"], recording["qd"], recording["tau"])
+    assert_clear_of_threshold(batch.scores, d.threshold)
+    assert_clear_of_threshold(batch.novelty.amax(-1), gate)
+    assert batch.alarms.tolist() != plain.alarms.tolist()
+    assert bool((batch.alarms > 0).any())  # the gate holds some declarations, not all
+    exported = torch.jit.load(d.export(tmp_path / "monitor.pt"))
+    monitor = d.monitor()
+    for b in range(recording["q"].shape[0]):
+        q, qd, tau = (recording[k][b] for k in ("q", "qd", "tau"))
+        codes, _ = stream(monitor, q, qd, tau)
+        assert codes == batch.alarms[b].tolist()
+        exported.reset()
+        assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
+    again = Detector.load(d.save(tmp_path / "detector.pt"))
+    assert again.residual_gate == gate and again.spec == d.spec
+
+
 def test_monitor_contiguous_joints_and_float32_mlp():
     d = synthetic_detector(dof=4, joints=(1, 2), n_faults=3, n_centers=25, seed=5)  # float32 MLP
     rec = synthetic_recording(d, [0, 1, 2, 3], 40, onset=15, seed=6)

@@ -1,7 +1,8 @@
 import pytest
 import torch
 
-from fdi.detect.rule import NOT_ASSESSED, check_rule, choose_alarm, decide, step_decision, step_run_lengths
+from fdi.detect.rule import (NOT_ASSESSED, check_rule, choose_alarm, decide, evident_scores, is_evident, step_decision,
+                             step_run_lengths)
 
 
 def scores_from(pattern: str, k: int = 2) -> torch.Tensor:
@@ -111,3 +112,28 @@ def test_step_decision_with_novelty_is_the_batched_rule():
     runs = [0] * 5
     stepped = [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist(), 1.5) for t in range(300)]
     assert stepped == batched.tolist()
+
+
+def test_residual_gate_holds_the_catalogue_outputs_until_the_residual_shows():
+    scores = scores_from("1111111111")
+    novelty = torch.tensor([[0.5, 0.2]] * 4 + [[0.5, 2.5]] * 3 + [[1.9, 0.1]] + [[3.0, 0.0]] * 2, dtype=torch.float64)
+    # output 1 counts from pattern 4 (joint 1 reaches 2), its run resets at pattern 7 (no joint at 2)
+    assert decide(scores, 3, novelty=novelty, residual_gate=2.0).tolist() == [0] * 6 + [1] + [0] * 3
+    assert decide(scores, 3, novelty=novelty).tolist() == [0, 0] + [1] * 8  # without the gate
+    evident = evident_scores(scores, novelty, 2.0)
+    assert evident[:, 0].tolist() == [0.0] * 4 + [0.9] * 3 + [0.0] + [0.9] * 2
+    with pytest.raises(ValueError, match="novelty: expected shape .* with a residual_gate"):
+        decide(scores, 3, residual_gate=2.0)
+
+
+def test_step_decision_with_the_gate_is_the_batched_rule():
+    g = torch.Generator().manual_seed(4)
+    scores = torch.rand(300, 2, generator=g, dtype=torch.float64) * 0.8 + 0.1
+    novelty = torch.rand(300, 3, generator=g, dtype=torch.float64) * 3
+    for unknown in (None, 2.5):
+        batched = decide(scores, 2, novelty=novelty, unknown_threshold=unknown, residual_gate=1.2)
+        assert batched.tolist() != decide(scores, 2, novelty=novelty, unknown_threshold=unknown).tolist()
+        runs = [0] * (2 + (3 if unknown else 0))
+        stepped = [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist() if unknown else [],
+                                 unknown or float("inf"), is_evident(novelty[t].tolist(), 1.2)) for t in range(300)]
+        assert stepped == batched.tolist()

@@ -55,7 +55,8 @@ def test_thresholds_are_calibrated_on_validation_and_recorded(robust):
     ("detector.calibration.false_alarm_rate=1.0", r"detector.calibration.false_alarm_rate must lie in \[0, 1\)"),
     ("detector.calibration.unknown_margin=0", r"detector.calibration.unknown_margin"),
     ("evaluation.validation=null", r"detector.calibration.enabled needs a validation split"),
-    ("evaluation.test=[scenario_nope]", r"evaluation: split 'scenario_nope' is not in robot.data")])
+    ("evaluation.test=[scenario_nope]", r"evaluation: split 'scenario_nope' is not in robot.data"),
+    ("detector.residual_gate=0", r"detector.residual_gate: expected a finite number > 0, got 0")])
 def test_bad_calibration_and_evaluation_settings_are_config_errors(override, message):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = OmegaConf.to_container(compose("train", overrides=["experiment=robust_twolink", override]), resolve=True)

@@ -91,7 +91,7 @@ def test_robust_urdf_preset_on_the_scenario_splits(tmp_path):
     urdf.write_text(arm_urdf())
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("train", overrides=["experiment=robust_urdf", f"robot.urdf={urdf}", *TINY, *TINY_SCENARIO,
-                                          f"cache_dir={tmp_path / 'cache'}"])
+                                          f"cache_dir={tmp_path / 'cache'}", "detector.residual_gate=2.0"])
     metrics = pipeline.run(OmegaConf.to_container(cfg, resolve=True), tmp_path / "run")
     robot = json.loads((tmp_path / "run" / "config.json").read_text())["robot"]
     # the catalogue's six faults and two losses of effectiveness outside it, derived for the arm
@@ -102,3 +102,4 @@ def test_robust_urdf_preset_on_the_scenario_splits(tmp_path):
     assert metrics["validation"]["split"] == "scenario_val" and metrics["scenario_test"]["runs"] == len(test)
     detector = Detector.load(tmp_path / "run" / "detector.pt")
     assert detector.unknown_threshold == metrics["calibration"]["unknown_threshold"] > 0
+    assert detector.residual_gate == 2.0

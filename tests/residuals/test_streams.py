@@ -40,9 +40,10 @@ def generator_of(kind: str, arm: robots.Robot, runs) -> residuals.ResidualGenera
     return residuals.HybridResidual([0, 1], arm, dt=0.01, mlp=mlp.eval())
 
 
-@pytest.mark.parametrize("unknown", [False, True], ids=["catalogue", "unknown_rule"])
+@pytest.mark.parametrize("rule", ["catalogue", "unknown_rule", "residual_gate"])
 @pytest.mark.parametrize("kind", ["model", "momentum", "hybrid"])
-def test_monitor_matches_detect(kind, unknown, runs):
+def test_monitor_matches_detect(kind, rule, runs):
+    unknown = rule == "unknown_rule"
     arm = robots.load("twolink")
     generator = generator_of(kind, arm, runs)
     scale = torch.ones(4, dtype=torch.float64)
@@ -56,7 +57,9 @@ def test_monitor_matches_detect(kind, unknown, runs):
     rbfn = fit(X[keep], Y[keep], radii, method="grr", centers=X[keep][::7])
     detector = Detector(generator, rbfn, scale, robot="twolink", dof=2, joints=[0, 1], dt=0.01,
                         faults=list(runs.fault_names[1:]), n_consecutive=2,
-                        unknown_threshold=threshold_between(X[keep][:, :2].abs(), 0.8, 0.95) if unknown else None)
+                        unknown_threshold=threshold_between(X[keep][:, :2].abs(), 0.8, 0.95) if unknown else None,
+                        residual_gate=threshold_between(X[keep][:, :2].abs().amax(-1), 0.3, 0.7)
+                        if rule == "residual_gate" else None)
     q, qd, tau = runs.q.clone(), runs.qd.clone(), runs.tau.clone()
     qd[2, 40, 0] = math.nan  # a dropped sample: two patterns not assessed, then the stream goes on
     batch = detector.detect(q, qd, tau)
@@ -64,6 +67,8 @@ def test_monitor_matches_detect(kind, unknown, runs):
     if unknown:
         assert_clear_of_threshold(batch.novelty, detector.unknown_threshold)
         assert bool((batch.alarms > 2).any())
+    if rule == "residual_gate":
+        assert_clear_of_threshold(batch.novelty.amax(-1), detector.residual_gate)
     for b in range(3):
         monitor = detector.monitor()
         codes, scores = [], []
