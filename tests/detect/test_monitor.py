@@ -41,6 +41,18 @@ def test_monitor_agrees_with_detect_sample_by_sample(detector, recording, conver
         assert monitor.samples == q.shape[1]
 
 
+def assert_monitor_and_export_decide_as(d, batch, recording, tmp_path):
+    """The Monitor and the TorchScript export give `batch`'s alarms on every run of `recording`."""
+    exported = torch.jit.load(d.export(tmp_path / "monitor.pt"))
+    monitor = d.monitor()
+    for b in range(recording["q"].shape[0]):
+        q, qd, tau = (recording[k][b] for k in ("q", "qd", "tau"))
+        codes, _ = stream(monitor, q, qd, tau)
+        assert codes == batch.alarms[b].tolist()
+        exported.reset()
+        assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
+
+
 def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detector, recording, tmp_path):
     novelty = detector.detect(recording["q"], recording["qd"], recording["tau"]).novelty
     d = Detector(detector.residual, detector.rbfn, detector.feature_scale,
@@ -50,14 +62,7 @@ def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detec
     assert_clear_of_threshold(batch.novelty, d.unknown_threshold)
     assert bool((batch.alarms > len(d.faults)).any())  # the rule fires somewhere
     assert d.alarm_names == [*d.faults, "unknown_joint0", "unknown_joint2"]
-    exported = torch.jit.load(d.export(tmp_path / "monitor.pt"))
-    monitor = d.monitor()
-    for b in range(recording["q"].shape[0]):
-        q, qd, tau = (recording[k][b] for k in ("q", "qd", "tau"))
-        codes, _ = stream(monitor, q, qd, tau)
-        assert codes == batch.alarms[b].tolist()
-        exported.reset()
-        assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
+    assert_monitor_and_export_decide_as(d, batch, recording, tmp_path)
 
 
 @pytest.mark.parametrize("unknown", [False, True], ids=["gate", "gate_and_unknown_rule"])
@@ -74,14 +79,7 @@ def test_monitor_and_export_agree_with_detect_under_the_residual_gate(detector, 
     assert_clear_of_threshold(batch.novelty.amax(-1), gate)
     assert batch.alarms.tolist() != plain.alarms.tolist()
     assert bool((batch.alarms > 0).any())  # the gate holds some declarations, not all
-    exported = torch.jit.load(d.export(tmp_path / "monitor.pt"))
-    monitor = d.monitor()
-    for b in range(recording["q"].shape[0]):
-        q, qd, tau = (recording[k][b] for k in ("q", "qd", "tau"))
-        codes, _ = stream(monitor, q, qd, tau)
-        assert codes == batch.alarms[b].tolist()
-        exported.reset()
-        assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
+    assert_monitor_and_export_decide_as(d, batch, recording, tmp_path)
     again = Detector.load(d.save(tmp_path / "detector.pt"))
     assert again.residual_gate == gate and again.spec == d.spec
 
