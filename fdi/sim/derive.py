@@ -40,6 +40,7 @@ from pathlib import Path
 
 import torch
 
+from fdi import robots
 from fdi.sim.control import random_motions
 from fdi.sim.plant import COULOMB_VELOCITY, default_substeps
 from fdi.sim.splits import ConfigError, load_robot, plain
@@ -50,7 +51,7 @@ MONITORED = 3                  # default monitored joints: the first three (the 
 MARGIN = 0.3                   # rad kept from the joint limits by random motions
 PRISMATIC_MARGIN = 0.1         # fraction of a prismatic joint's travel kept from its limits
 DISPLACEMENT = (0.8, 2.6)      # rad: the Puma preset's bounds on |goal − start|
-SEGMENT_DISPLACEMENT = (0.2, 1.0)   # rad: the Puma preset's bounds on a scenario segment's
+SEGMENT_DISPLACEMENT = (0.2, 1.0)   # rad: the Puma preset's bounds on a scenario segment's |Δq|
 CATALOGUE = "catalogue"        # in a split's conditions: every fault of the catalogue, in its order
 PEAK_SPEED = 1.875             # quintic: peak speed = PEAK_SPEED·|Δq| / duration
 PEAK_ACCELERATION = 10 / math.sqrt(3)   # quintic: peak acceleration = this·|Δq| / duration²
@@ -154,7 +155,7 @@ def robot_config(cfg: Mapping) -> dict:
     return cfg
 
 
-def rk4_substeps(robot, q: torch.Tensor, dt: float, coulomb_velocity: float) -> int:
+def rk4_substeps(robot: robots.Robot, q: torch.Tensor, dt: float, coulomb_velocity: float) -> int:
     """RK4 steps per sample: the default (steps of at most 2.5 ms), or more where the joint friction
     is stiff: h·λ ≤ RK4_STABLE for the largest rate λ of M(q)⁻¹·D over the poses `q`, D the friction's
     slope (viscous, plus the smoothed Coulomb friction's T / coulomb_velocity near rest). ConfigError
@@ -173,15 +174,15 @@ def rk4_substeps(robot, q: torch.Tensor, dt: float, coulomb_velocity: float) -> 
             f"robot.substeps: the friction of joint {j} ({robot.joint_names[j]}: viscous {float(robot.viscous[j]):.3g}, "
             f"Coulomb {float(robot.coulomb[j].abs().max()):.3g}) against its inertia (rate {rate:.3g} 1/s) needs "
             f"{steps} RK4 substeps per sample ({steps // default_substeps(dt)}× slower than the default): give the "
-            "URDF a motor model with armature (docs/robots.md), or soften the friction (robot.coulomb_velocity, "
-            "now {:g} rad/s; robot.friction=false), or accept it with robot.substeps={}".format(coulomb_velocity, steps))
+            f"URDF a motor model with armature (docs/robots.md), or soften the friction (robot.coulomb_velocity, "
+            f"now {coulomb_velocity:g} rad/s; robot.friction=false), or accept it with robot.substeps={steps}")
     if steps > default_substeps(dt):
         log.info("stiff joint friction (rate %.3g 1/s): %d RK4 substeps per sample (step %.3g ms)",
                  rate, steps, 1e3 * dt / steps)
     return steps
 
 
-def torque_limits(robot, q: torch.Tensor, max_displacement, duration: float) -> list[float]:
+def torque_limits(robot: robots.Robot, q: torch.Tensor, max_displacement, duration: float) -> list[float]:
     """The URDF's effort limits; where it gives none, TORQUE_FACTOR × the largest |g(q) + M(q)·q̈|
     over the poses `q`, q̈ = ± the motions' peak acceleration (signs random, seeded)."""
     peak = PEAK_ACCELERATION * torch.as_tensor(max_displacement, dtype=q.dtype) / duration ** 2
