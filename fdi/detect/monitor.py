@@ -1,8 +1,8 @@
 """`Monitor`: the detector one sample at a time, for a control loop.
 
 `step(q, qd, tau)` takes the sample of all joints (numpy arrays, torch tensors or sequences of
-numbers) and returns an int: 0 = no fault declared, k = fault `faults[k−1]` declared (the
-detector's `alarm_names`: its faults, then the unknown faults of the unknown-fault rule),
+numbers) and returns an int: 0 = no fault declared, k = `alarm_names[k−1]` declared (the
+detector's faults, then the unknown faults of the unknown-fault rule),
 `Monitor.NOT_ASSESSED` (−1) = this sample's pattern could not be assessed. Step s (s = 0, 1, ...)
 decides pattern s−1 of `Detector.detect` on the same sequence, with the same result; step 0 has
 no previous sample and returns 0.

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fdi.detect.rule import NOT_ASSESSED, is_evident, step_decision
+from fdi.detect.rule import NOT_ASSESSED, step_decision
 from fdi.detect.spec import DetectorSpec
 from fdi.residuals.base import FeatureMap, ResidualStream
 from fdi.residuals.mlp import activate_, numpy_layers, run_numpy_layers, with_bias
@@ -78,6 +78,17 @@ def batch_scores(head: Head, V: torch.Tensor) -> torch.Tensor:
 
 
 # ------------------------------------------------------------------------------------ one sample
+def rule_state(spec: DetectorSpec, n_outputs: int) -> tuple[float, float, bool, list[int]]:
+    """What a step program keeps of the spec's rule for `step_decision`: the unknown threshold (inf
+    without the unknown-fault rule), the residual gate (0 without), whether a step needs the novelty
+    at all, and zeroed run lengths (the outputs', then with the unknown-fault rule the joints')."""
+    unknown = spec.unknown_threshold is not None
+    return (spec.unknown_threshold if unknown else math.inf,
+            0.0 if spec.residual_gate is None else spec.residual_gate,
+            unknown or spec.residual_gate is not None,
+            [0] * (n_outputs + (len(spec.joints) if unknown else 0)))
+
+
 class HeadStep:
     """The folded head on one pattern vector in numpy, on preallocated buffers; `scores` is the
     caller's (a numpy view of its scores tensor)."""
@@ -184,15 +195,11 @@ class StepProgram(nn.Module):
         self.z = torch.zeros(m, dtype=DTYPE)
         self.scores = torch.full((K,), math.nan, dtype=DTYPE)
         self.state = [0, 0, 0, 0, 0]
-        # the unknown-fault rule: novelty = |residual inputs| = |M[:n]·V + m0[:n]|, n more run lengths
-        self.unknown = spec.unknown_threshold is not None
-        self.unknown_threshold = math.inf if spec.unknown_threshold is None else spec.unknown_threshold
-        self.gated = spec.residual_gate is not None  # the residual gate reads the same novelty
-        self.residual_gate = 0.0 if spec.residual_gate is None else spec.residual_gate
+        # the unknown-fault rule and the residual gate read novelty = |residual inputs| = |M[:n]·V + m0[:n]|
+        self.unknown_threshold, self.residual_gate, self.needs_novelty, self.run_lengths = rule_state(spec, K)
         self.N, self.n0 = fm.M[:n].contiguous(), fm.m0[:n].clone()
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.no_novelty = []
-        self.run_lengths = [0] * (K + (n if self.unknown else 0))
         # the numpy form on the same V (eager only; TorchScript leaves these Python attributes out):
         # per parity, the hidden layers from [x(t−1), θ̇(t), 1] to h; the head; the novelty map
         rows = self.V.numpy()
@@ -267,15 +274,14 @@ class StepProgram(nn.Module):
             for s in scores:
                 finite = finite and math.isfinite(s)
             if finite:
-                if not (self.unknown or self.gated):
+                if not self.needs_novelty:
                     novelty = self.no_novelty
                 elif torch.jit.is_scripting():
                     novelty = self.novelty_of(c)
                 else:
                     novelty = self.novelty_numpy(c)
-                evident = not self.gated or is_evident(novelty, self.residual_gate)
                 return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                     novelty if self.unknown else self.no_novelty, self.unknown_threshold, evident)
+                                     novelty, self.unknown_threshold, self.residual_gate)
         state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)
@@ -315,16 +321,12 @@ class ResidualStepProgram:
         n, K = len(self.joints), head.offset.shape[0]
         self.v = np.ones(2 * n + 1)  # [residual, θ̇, 1]
         self.residual, self.qd_now = self.v[:n], self.v[n:2 * n]
-        self.unknown = spec.unknown_threshold is not None  # as in StepProgram
-        self.unknown_threshold = math.inf if spec.unknown_threshold is None else spec.unknown_threshold
-        self.gated = spec.residual_gate is not None
-        self.residual_gate = 0.0 if spec.residual_gate is None else spec.residual_gate
+        self.unknown_threshold, self.residual_gate, self.needs_novelty, self.run_lengths = rule_state(spec, K)
         self.scores = torch.full((K,), math.nan, dtype=DTYPE)
         self.novelty = torch.full((n,), math.nan, dtype=DTYPE)
         self.head = HeadStep(head, self.scores.numpy())
         self.novelty_map = with_bias(fm.M[:n], fm.m0[:n]), self.novelty.numpy()
         self.state = [0, 0, 0, 0, 0]
-        self.run_lengths = [0] * (K + (n if self.unknown else 0))
 
     def reset(self) -> None:
         self.stream.reset()
@@ -343,10 +345,9 @@ class ResidualStepProgram:
         self.qd_now[:] = qd[self.joints]
         scores = self.head.score(self.v)
         if all(map(math.isfinite, scores)):  # a NaN residual (pattern not assessable) gives NaN scores
-            novelty = novelty_into(*self.novelty_map, self.v) if self.unknown or self.gated else []
-            evident = not self.gated or is_evident(novelty, self.residual_gate)
+            novelty = novelty_into(*self.novelty_map, self.v) if self.needs_novelty else []
             return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                 novelty if self.unknown else [], self.unknown_threshold, evident)
+                                 novelty, self.unknown_threshold, self.residual_gate)
         self.state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)

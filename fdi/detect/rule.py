@@ -72,24 +72,33 @@ def _step_outputs(values: list[float], run_lengths: list[int], first: int, n_con
 
 
 def step_decision(scores: list[float], run_lengths: list[int], n_consecutive: int, threshold: float,
-                  novelty: list[float], unknown_threshold: float, evident: bool = True) -> int:
+                  novelty: list[float], unknown_threshold: float, residual_gate: float = 0.0) -> int:
     """`decide` for one assessed sample on Python numbers, updating `run_lengths` (the K outputs',
-    then the len(novelty) joints') in place; returns the alarm code. `novelty` is empty without
-    the unknown-fault rule; `evident`: whether the residual gate lets the catalogue outputs count
-    (`is_evident`). TorchScript-compatible (the export uses it)."""
+    then, with the unknown-fault rule, the monitored joints') in place; returns the alarm code.
+    `novelty` is read by the unknown-fault rule (`unknown_threshold` < inf) and the residual gate
+    (`residual_gate` > 0), and may be empty when both are off. TorchScript-compatible (the export
+    uses it)."""
+    evident = residual_gate <= 0.0 or _reaches(novelty, residual_gate)
     alarm = _step_outputs(scores, run_lengths, 0, n_consecutive, threshold if evident else math.inf)
-    unknown = _step_outputs(novelty, run_lengths, len(scores), n_consecutive, unknown_threshold)
-    if alarm == 0 and unknown > 0:
-        alarm = len(scores) + unknown
+    if unknown_threshold < math.inf:
+        unknown = _step_outputs(novelty, run_lengths, len(scores), n_consecutive, unknown_threshold)
+        if alarm == 0 and unknown > 0:
+            alarm = len(scores) + unknown
     return alarm
 
 
-def is_evident(novelty: list[float], residual_gate: float) -> bool:
-    """Whether one pattern's novelty reaches the residual gate (any joint). TorchScript-compatible."""
+def _reaches(novelty: list[float], residual_gate: float) -> bool:
+    """Whether one pattern's novelty reaches the residual gate at some joint."""
     for value in novelty:
         if value >= residual_gate:
             return True
     return False
+
+
+def _check_novelty(scores: torch.Tensor, novelty: torch.Tensor | None, needed_by: str) -> None:
+    if novelty is None or novelty.shape[:-1] != scores.shape[:-1]:
+        raise ValueError(f"novelty: expected shape {tuple(scores.shape[:-1])} + (joints,) with {needed_by}, "
+                         f"got {None if novelty is None else tuple(novelty.shape)}")
 
 
 def evident_scores(scores: torch.Tensor, novelty: torch.Tensor, residual_gate: float | None) -> torch.Tensor:
@@ -97,9 +106,7 @@ def evident_scores(scores: torch.Tensor, novelty: torch.Tensor, residual_gate: f
     residual gate set to 0 (below any threshold); NaN patterns stay NaN; as they are without a gate."""
     if residual_gate is None:
         return scores
-    if novelty is None or novelty.shape[:-1] != scores.shape[:-1]:
-        raise ValueError(f"novelty: expected shape {tuple(scores.shape[:-1])} + (joints,) with a residual_gate, "
-                         f"got {None if novelty is None else tuple(novelty.shape)}")
+    _check_novelty(scores, novelty, "a residual_gate")
     quiet = (novelty < residual_gate).all(-1, keepdim=True) & ~torch.isnan(scores)
     return scores.masked_fill(quiet, 0.0)
 
@@ -137,9 +144,7 @@ def decide(scores: torch.Tensor, n_consecutive: int, threshold: float = 0.5,
     alarms = choose_alarm(run_lengths(evident_scores(scores, novelty, residual_gate) > threshold, valid), scores,
                           n_consecutive)
     if unknown_threshold is not None:
-        if novelty is None or novelty.shape[:-1] != scores.shape[:-1]:
-            raise ValueError(f"novelty: expected shape {tuple(scores.shape[:-1])} + (joints,) with an "
-                             f"unknown_threshold, got {None if novelty is None else tuple(novelty.shape)}")
+        _check_novelty(scores, novelty, "an unknown_threshold")
         unknown = choose_alarm(run_lengths(novelty > unknown_threshold, valid), novelty, n_consecutive)
         alarms = torch.where((alarms == 0) & (unknown > 0), unknown + scores.shape[-1], alarms)
     return alarms if valid is None else torch.where(valid, alarms, NOT_ASSESSED)

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from fdi.detect.rule import (NOT_ASSESSED, check_rule, choose_alarm, decide, evident_scores, is_evident, step_decision,
+from fdi.detect.rule import (NOT_ASSESSED, check_rule, choose_alarm, decide, evident_scores, step_decision,
                              step_run_lengths)
 
 
@@ -134,6 +134,6 @@ def test_step_decision_with_the_gate_is_the_batched_rule():
         batched = decide(scores, 2, novelty=novelty, unknown_threshold=unknown, residual_gate=1.2)
         assert batched.tolist() != decide(scores, 2, novelty=novelty, unknown_threshold=unknown).tolist()
         runs = [0] * (2 + (3 if unknown else 0))
-        stepped = [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist() if unknown else [],
-                                 unknown or float("inf"), is_evident(novelty[t].tolist(), 1.2)) for t in range(300)]
+        stepped = [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist(), unknown or float("inf"), 1.2)
+                   for t in range(300)]
         assert stepped == batched.tolist()
