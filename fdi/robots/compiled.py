@@ -20,8 +20,10 @@ from fdi.robots.model import Description
 from fdi.validation import finite_number, integer
 
 # Column offsets of the per-joint constants in `Model.joints` (read by the kernels)
-ROTATION, POSITION, MASS, ARMATURE, VISCOUS, COULOMB = 0, 9, 12, 25, 26, 27
-WIDTH = 29  # E_tree (9, row-major), r_tree (3), m, h (3), I about the origin (9), armature, viscous, Coulomb (2)
+ROTATION, POSITION, MASS, ARMATURE, VISCOUS, COULOMB, STATIC, STRIBECK = 0, 9, 12, 25, 26, 27, 29, 31
+# E_tree (9, row-major), r_tree (3), m, h (3), I about the origin (9), armature, viscous, Coulomb (2),
+# static friction (2, the breakaway levels [q̇ > 0, q̇ < 0]), Stribeck velocity
+WIDTH = 32
 
 _kernels = None  # the module once imported; False when numba cannot be imported
 ROWS_PER_THREAD = 128  # below this a thread's share does not pay for the hand-off (~0.1 ms)
@@ -29,8 +31,9 @@ _pool: tuple[ThreadPoolExecutor, int] | None = None  # the pool and its number o
 
 
 class Model(NamedTuple):
-    """ints (2, n): parents, prismatic flags; joints (n, WIDTH); world (4,): gravity, Coulomb smoothing
-    velocity (0: the sign law)."""
+    """ints (2, n): parents, prismatic flags; joints (n, WIDTH), or (R, n, WIDTH) for the RK4 kernel:
+    one set of constants per state (R = B, split with the states) or for all (R = 1); world (4,):
+    gravity, Coulomb smoothing velocity (0: the sign law, with stiction in the RK4 kernel)."""
 
     ints: np.ndarray
     joints: np.ndarray
@@ -53,7 +56,8 @@ def pack(description: Description, spatial: torch.Tensor, armature: torch.Tensor
     joints[:, MASS + 1:MASS + 4] = np.stack([I[:, 2, 4], I[:, 0, 5], I[:, 1, 3]], 1)  # h from its cross matrix
     joints[:, MASS + 4:ARMATURE] = I[:, :3, :3].reshape(n, 9)
     joints[:, ARMATURE], joints[:, VISCOUS] = numpy(armature), numpy(viscous)
-    joints[:, COULOMB:] = numpy(coulomb)
+    joints[:, COULOMB:STATIC] = numpy(coulomb)
+    joints[:, STATIC:STRIBECK] = numpy(coulomb)   # breakaway at the Coulomb level: the plain sign law
     ints = np.array([description.parents, description.prismatic], dtype=np.int64)
     return Model(ints, joints, np.array([*description.gravity, coulomb_velocity], dtype=np.float64))
 
@@ -74,7 +78,8 @@ def kernels():
 
 def call(kernel, model: Model, rows: list[np.ndarray], *extra):
     """kernel(*model, *rows, *extra) with the states (rows of the first array; the others have as
-    many rows or one) split over `torch.get_num_threads()` threads when there are enough of them."""
+    many rows or one) split over `torch.get_num_threads()` threads when there are enough of them;
+    per-state constants (a 3-D `model.joints` with a row per state) are split with them."""
     global _pool
     batch = rows[0].shape[0]
     parts = min(torch.get_num_threads(), batch // ROWS_PER_THREAD)
@@ -85,10 +90,12 @@ def call(kernel, model: Model, rows: list[np.ndarray], *extra):
             _pool[0].shutdown(wait=False)
         _pool = ThreadPoolExecutor(parts, thread_name_prefix="fdi-dynamics"), parts
     bounds = np.linspace(0, batch, parts + 1).astype(int)
+    per_state = model.joints.ndim == 3 and model.joints.shape[0] == batch
 
     def part(k: int):
         share = slice(bounds[k], bounds[k + 1])
-        return kernel(*model, *(r[share] if r.shape[0] == batch else r for r in rows), *extra)
+        constants = model._replace(joints=model.joints[share]) if per_state else model
+        return kernel(*constants, *(r[share] if r.shape[0] == batch else r for r in rows), *extra)
     results = list(_pool[0].map(part, range(parts)))
     if isinstance(results[0], tuple):
         return tuple(np.concatenate(x) for x in zip(*results))
@@ -107,6 +114,7 @@ class SingleDynamics:
 
     def __init__(self, model: Model, joint_names: tuple[str, ...]):
         self._model, self.joint_names = model, joint_names
+        self._step_model = model._replace(joints=model.joints[None])  # the RK4 kernel's per-state layout
         self.dof = len(joint_names)
         self.coulomb_velocity = float(model.world[3])
         module = kernels()
@@ -191,5 +199,6 @@ class SingleDynamics:
         `Robot.single` for the simulator's friction)."""
         substeps = integer("substeps", substeps, at_least=1)
         h = finite_number("dt", dt, above=0, unit="s") / substeps
-        q, qd = self._call(self._kernels.step, dict(q=q, qd=qd, tau=tau), self._free, h, substeps)
+        q, qd = self._run(dict(q=q, qd=qd, tau=tau),
+                          lambda rows: self._kernels.step(*self._step_model, *rows, self._free, h, substeps))
         return q[0], qd[0]

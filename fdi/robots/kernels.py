@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fdi.robots.compiled import ARMATURE, COULOMB, MASS, POSITION, ROTATION, VISCOUS, WIDTH
+from fdi.robots.compiled import ARMATURE, COULOMB, MASS, POSITION, ROTATION, STATIC, STRIBECK, VISCOUS, WIDTH
 
 jit = njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy")
 
@@ -192,17 +192,31 @@ def _crba(ints, joints, E, r, composite, column, M):
 
 
 @jit
+def _sliding(joints, i, qd, side):
+    """Joint i's friction sliding towards `side` (+1 or −1; 0: none) at velocity qd: viscous·q̇ plus
+    that side's Coulomb level, raised towards its breakaway (static) level near rest by the Stribeck
+    curve exp(−(q̇/v_s)²); with the static level at Coulomb's (`compiled.pack`'s default) the sign law."""
+    if side == 0:
+        return joints[i, VISCOUS] * qd
+    k = 0 if side > 0 else 1
+    coulomb, static, v = joints[i, COULOMB + k], joints[i, STATIC + k], joints[i, STRIBECK]
+    level = coulomb
+    if static != coulomb and v > 0:
+        level += (static - coulomb) * np.exp(-(qd / v) ** 2)
+    return joints[i, VISCOUS] * qd + level
+
+
+@jit
 def _friction(joints, world, qd, out):
-    """out += viscous·q̇ + Coulomb: the sign law, or tanh-smoothed with velocity world[3] > 0."""
+    """out += viscous·q̇ + Coulomb: tanh-smoothed with velocity world[3] > 0, else sliding by q̇'s sign."""
     v = world[3]
     for i in range(qd.shape[0]):
-        positive, negative = joints[i, COULOMB], joints[i, COULOMB + 1]
         if v > 0:
+            positive, negative = joints[i, COULOMB], joints[i, COULOMB + 1]
             s = np.tanh(qd[i] / v)
-            coulomb = s * (0.5 * (positive - negative) + 0.5 * (positive + negative) * s)
+            out[i] += joints[i, VISCOUS] * qd[i] + s * (0.5 * (positive - negative) + 0.5 * (positive + negative) * s)
         else:
-            coulomb = positive if qd[i] > 0 else (negative if qd[i] < 0 else 0.0)
-        out[i] += joints[i, VISCOUS] * qd[i] + coulomb
+            out[i] += _sliding(joints, i, qd[i], np.sign(qd[i]))
 
 
 @jit
@@ -260,16 +274,120 @@ def _workspace(world, n):
 
 
 @jit
-def _acceleration(ints, joints, world, q, qd, tau, free, w, out):
-    """out = q̈ = M⁻¹(τ − RNEA(q, q̇, 0) − τ_f(q̇)), joints not `free` held (q̈ = 0)."""
+def _rigid(ints, joints, q, qd, w):
+    """w's M = M(q) and w's bias = RNEA(q, q̇, 0), friction not included."""
     E, r, v, a, f, composite, M, column, zeros, bias = w
     _transforms(ints, joints, q, E, r)
     _rnea(ints, joints, E, r, qd, zeros, v, a, f, bias)
-    _friction(joints, world, qd, bias)
     _crba(ints, joints, E, r, composite, column, M)
+
+
+@jit
+def _acceleration(ints, joints, world, q, qd, tau, free, w, out):
+    """out = q̈ = M⁻¹(τ − RNEA(q, q̇, 0) − τ_f(q̇)), joints not `free` held (q̈ = 0)."""
+    _rigid(ints, joints, q, qd, w)
+    M, bias = w[6], w[9]
+    _friction(joints, world, qd, bias)
     for i in range(q.shape[0]):
         out[i] = tau[i] - bias[i]
     _solve(M, out, free)
+
+
+@jit
+def _sliding_acceleration(ints, joints, q, qd, tau, side, w, out):
+    """q̈ with the joints of side 0 held (stuck, or locked) and the others sliding towards their side."""
+    _rigid(ints, joints, q, qd, w)
+    M, bias = w[6], w[9]
+    for i in range(q.shape[0]):
+        out[i] = tau[i] - bias[i] - _sliding(joints, i, qd[i], side[i])
+    _solve(M, out, side != 0)
+
+
+@jit
+def _stick_or_slip(ints, joints, q, qd, tau, free, side, w, M0, moving, out):
+    """Karnopp's stick test: hold the free joints of side 0 (at rest) and release, towards the sign of
+    its holding torque, the one whose holding torque most exceeds its breakaway level; repeat until
+    every held joint is within it. side: +1/−1 sliding, 0 at rest or locked (updated); out: q̈ of the
+    final set. The holding torque of joint i is the friction that keeps q̈_i = 0:
+    τ_i − bias_i − Σ_k M_ik q̈_k."""
+    n = q.shape[0]
+    _rigid(ints, joints, q, qd, w)
+    M, bias = w[6], w[9]
+    M0[:, :] = M
+    for _ in range(n + 1):
+        for i in range(n):
+            out[i] = tau[i] - bias[i] - _sliding(joints, i, qd[i], side[i])
+            moving[i] = side[i] != 0
+        M[:, :] = M0
+        _solve(M, out, moving)
+        worst, most, towards = -1, 1.0, 0.0
+        for i in range(n):
+            if moving[i] or not free[i]:
+                continue
+            hold = tau[i] - bias[i]
+            for k in range(n):
+                hold -= M0[i, k] * out[k]
+            level = joints[i, STATIC] if hold > 0 else -joints[i, STATIC + 1]
+            ratio = abs(hold) / level if level > 0 else (np.inf if hold != 0 else 0.0)
+            if ratio > most:
+                worst, most, towards = i, ratio, np.sign(hold)
+        if worst < 0:
+            return
+        side[worst] = towards
+
+
+@jit
+def _sliding_stage(ints, joints, q, qd, tau, side, w, moving, out):
+    """q̈ with the joints of side 0 held and the others sliding towards their side."""
+    _rigid(ints, joints, q, qd, w)
+    M, bias = w[6], w[9]
+    for i in range(q.shape[0]):
+        out[i] = tau[i] - bias[i] - _sliding(joints, i, qd[i], side[i])
+        moving[i] = side[i] != 0
+    _solve(M, out, moving)
+
+
+@jit
+def _rk4(ints, joints, world, p, s, tau, free, h, w, scratch):
+    """One classical RK4 step of (p, s) in place (fdi.sim.Plant.step's formula). With the sign law
+    (world[3] = 0) the joints at rest stick or slip by `_stick_or_slip` at the step's start, the
+    sliding ones keep their side's friction through the stages, and one whose velocity reaches zero
+    within the step stops there: no chatter, and a stuck joint's q stays bit-for-bit constant."""
+    a1, a2, a3, a4, x, v2, v3, v4, side, M0, moving = scratch
+    n = p.shape[0]
+    smooth = world[3] > 0
+    if smooth:
+        _acceleration(ints, joints, world, p, s, tau, free, w, a1)
+    else:
+        for i in range(n):
+            side[i] = np.sign(s[i]) if free[i] else 0.0
+        _stick_or_slip(ints, joints, p, s, tau, free, side, w, M0, moving, a1)
+    for i in range(n):
+        v2[i] = s[i] + 0.5 * h * a1[i]
+        x[i] = p[i] + 0.5 * h * s[i]
+    if smooth:
+        _acceleration(ints, joints, world, x, v2, tau, free, w, a2)
+    else:
+        _sliding_stage(ints, joints, x, v2, tau, side, w, moving, a2)
+    for i in range(n):
+        v3[i] = s[i] + 0.5 * h * a2[i]
+        x[i] = p[i] + 0.5 * h * v2[i]
+    if smooth:
+        _acceleration(ints, joints, world, x, v3, tau, free, w, a3)
+    else:
+        _sliding_stage(ints, joints, x, v3, tau, side, w, moving, a3)
+    for i in range(n):
+        v4[i] = s[i] + h * a3[i]
+        x[i] = p[i] + h * v3[i]
+    if smooth:
+        _acceleration(ints, joints, world, x, v4, tau, free, w, a4)
+    else:
+        _sliding_stage(ints, joints, x, v4, tau, side, w, moving, a4)
+    for i in range(n):
+        p[i] = p[i] + (h / 6) * (s[i] + 2 * v2[i] + 2 * v3[i] + v4[i])
+        s[i] = s[i] + (h / 6) * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
+        if not smooth and side[i] != 0 and s[i] * side[i] <= 0:
+            s[i] = 0.0
 
 
 @jit
@@ -346,31 +464,17 @@ def friction(ints, joints, world, qd):
 
 @jit
 def step(ints, joints, world, q, qd, tau, free, h, substeps):
-    """`substeps` classical RK4 steps of length h with τ held (fdi.sim.Plant.step's formula), (B, n) each;
-    free as in `forward_dynamics`."""
+    """`substeps` RK4 steps (`_rk4`) of length h with τ held, (B, n) each; joints (R, n, WIDTH): the
+    constants of each state (R = B) or of all (R = 1); free as in `forward_dynamics`."""
     _check_finite(q, qd, tau)
     n = q.shape[1]
     w = _workspace(world, n)
     q_out, qd_out = q.copy(), qd.copy()
-    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    x, v2, v3, v4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+               np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n, dtype=np.bool_))
     for b in range(q.shape[0]):
-        p, s, held = q_out[b], qd_out[b], free[b if free.shape[0] > 1 else 0]
+        constants = joints[b if joints.shape[0] > 1 else 0]
+        held = free[b if free.shape[0] > 1 else 0]
         for _ in range(substeps):
-            _acceleration(ints, joints, world, p, s, tau[b], held, w, a1)
-            for i in range(n):
-                v2[i] = s[i] + 0.5 * h * a1[i]
-                x[i] = p[i] + 0.5 * h * s[i]
-            _acceleration(ints, joints, world, x, v2, tau[b], held, w, a2)
-            for i in range(n):
-                v3[i] = s[i] + 0.5 * h * a2[i]
-                x[i] = p[i] + 0.5 * h * v2[i]
-            _acceleration(ints, joints, world, x, v3, tau[b], held, w, a3)
-            for i in range(n):
-                v4[i] = s[i] + h * a3[i]
-                x[i] = p[i] + h * v3[i]
-            _acceleration(ints, joints, world, x, v4, tau[b], held, w, a4)
-            for i in range(n):
-                p[i] = p[i] + (h / 6) * (s[i] + 2 * v2[i] + 2 * v3[i] + v4[i])
-                s[i] = s[i] + (h / 6) * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
+            _rk4(ints, constants, world, q_out[b], qd_out[b], tau[b], held, h, w, scratch)
     return q_out, qd_out

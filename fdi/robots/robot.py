@@ -178,14 +178,24 @@ class Robot:
         lead = broadcast_leading(dict(zip(named, tensors)), 1)
         return [x.expand(*lead, self.dof) for x in tensors], lead
 
-    def _kernel(self, kernel: str, named: dict, *extra, locked=None, coulomb_velocity: float = 0.0):
+    def compiled_constants(self) -> np.ndarray | None:
+        """A copy of the compiled kernels' per-joint constants (dof, compiled.WIDTH) of the current
+        parameters, for per-run variants of them (`compiled_rk4`'s `constants`); None when the torch
+        path must run."""
+        model = self._compiled_model()
+        return None if model is None else model.joints.copy()
+
+    def _kernel(self, kernel: str, named: dict, *extra, locked=None, coulomb_velocity: float = 0.0,
+                constants: np.ndarray | None = None):
         """(kernels.<kernel>(model, rows[, free], *extra), leading shape): the arguments go in as float64
         (B, dof) rows, those given as None (the last ones) as zeros, and the forward-dynamics and RK4
-        kernels get the free-joint mask from `locked`. None when the torch path must run (see
-        `_compiled_model`)."""
+        kernels get the free-joint mask from `locked`; the RK4 kernel gets `constants` (B or 1, dof,
+        WIDTH), by default the robot's. None when the torch path must run (see `_compiled_model`)."""
         model = self._compiled_model()
         if model is None:
             return None
+        if kernel == "step":
+            model = model._replace(joints=model.joints[None] if constants is None else constants)
         given = {name: x for name, x in named.items() if x is not None}
         tensors, lead = self._arguments(given)
         if any(x.requires_grad for x in tensors):
@@ -355,15 +365,19 @@ class Robot:
         return dynamics.solve_spd(M, rhs)
 
     def compiled_rk4(self, q, qd, tau, h: float, substeps: int = 1, *, coulomb_velocity: float = 0.0,
-                     locked=None) -> tuple[torch.Tensor, torch.Tensor] | None:
+                     locked=None, constants: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor] | None:
         """(q, q̇) (..., dof) after `substeps` classical RK4 steps of length h with τ held (the formula of
         fdi.sim.Plant.step), in one call of the compiled kernels; None when the torch path must run
         (see the module docstring: then integrate `forward_dynamics`). coulomb_velocity > 0 smooths
-        the Coulomb friction as the plant does; locked: as in `forward_dynamics`."""
+        the Coulomb friction as the plant does; 0 is the sign law with stiction (a joint at rest
+        sticks until its holding torque exceeds the breakaway level: `kernels._rk4`). locked: as in
+        `forward_dynamics`; constants: per-run constants (B, dof, WIDTH) from `compiled_constants`
+        (e.g. a payload, friction scales, breakaway levels), or (1, dof, WIDTH) for all runs."""
         h = finite_number("h", h, above=0, unit="s")
         out = self._kernel("step", dict(q=q, qd=qd, tau=tau), h, integer("substeps", substeps, at_least=1),
-                           locked=locked, coulomb_velocity=finite_number("coulomb_velocity", coulomb_velocity,
-                                                                         at_least=0, unit="rad/s"))
+                           locked=locked, constants=constants,
+                           coulomb_velocity=finite_number("coulomb_velocity", coulomb_velocity, at_least=0,
+                                                          unit="rad/s"))
         if out is None:
             return None
         (q, qd), lead = out

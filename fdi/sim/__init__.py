@@ -9,7 +9,8 @@
 - `rollout`: open-loop runs under given torques; `simulate`: closed-loop runs as `Runs`.
 - faults (`LockedJoint`, `FreeSwinging`, `LossOfEffectiveness`, `TorqueBias`) on 0-based joints.
 - `Quintic`, `Segments`, `random_motions`, `random_waypoints`: reference motions; `ComputedTorque`,
-  `PID`, `PerRun`, `nominal_model`: the controllers; `Mismatch`: per-run payload and friction of the plant.
+  `PID`, `PerRun`, `nominal_model`: the controllers; `Mismatch`: per-run payload and friction of the plant;
+  `StickSlip`: the plant's friction with stiction (breakaway level, Stribeck curve).
 - `make_split`: the data sets of a robot's config (conf/robot/*.yaml), simulated or read from
   recordings (`read_recording`, `recording_runs`); `identify`: the nominal model fitted to recordings,
   `identify_nominal` / `nominal_robot`: that step of the app and the run's model.
@@ -19,7 +20,7 @@ from fdi.sim.control import (PID, ComputedTorque, PerRun, Quintic, Segments, nom
                              random_waypoints)
 from fdi.sim.faults import (FAULT_TYPES, Fault, FreeSwinging, LockedJoint, LossOfEffectiveness, TorqueBias,
                             fault_from_dict)
-from fdi.sim.plant import MAX_STEP, Mismatch, Plant, SimulationError, rollout
+from fdi.sim.plant import MAX_STEP, Mismatch, Plant, SimulationError, StickSlip, rollout
 from fdi.sim.runs import DEFAULT_CACHE_DIR, MOTION_CHANGE, Runs
 from fdi.sim.simulate import Noise, simulate
 from fdi.sim.identify import Identification, Transitions, identify, load_parameters, save_parameters
@@ -31,4 +32,4 @@ __all__ = ["ComputedTorque", "ConfigError", "data_identity", "DEFAULT_CACHE_DIR"
            "load_robot", "LockedJoint", "LossOfEffectiveness", "make_split", "MAX_STEP", "Mismatch",
            "MOTION_CHANGE", "Noise", "nominal_model", "nominal_robot", "PerRun", "PID", "Plant", "Quintic",
            "random_motions", "random_waypoints", "read_recording", "Recording", "recording_runs", "rollout",
-           "Runs", "save_parameters", "Segments", "simulate", "SimulationError", "TorqueBias", "Transitions"]
+           "Runs", "save_parameters", "Segments", "simulate", "SimulationError", "StickSlip", "TorqueBias", "Transitions"]

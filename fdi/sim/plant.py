@@ -13,8 +13,15 @@ v = `coulomb_velocity` (default 0.05 rad/s, small against the motions' ~1-2 rad/
 near rest (slope T/v): with v = 0.05 rad/s and h = 2.5 ms a Puma joint that friction brings to rest
 stays within 1e-7 rad and 2e-5 rad/s of solve_ivp; v = 0.02 needs h = 1 ms for that (at 2.5 ms its
 velocities err by 2e-4 rad/s through such a stop). The price of smoothing: a joint that static
-friction would hold creeps at about v·atanh(τ/T) instead of sticking. `coulomb_velocity=0` uses
-the exact sign law of `Robot.forward_dynamics` (no accuracy claim across velocity reversals then).
+friction would hold creeps at about v·atanh(τ/T) instead of sticking.
+
+Real geared joints stick (`StickSlip`, with `coulomb_velocity=0`): Karnopp's stick-slip law, run by
+the compiled RK4 (`fdi.robots.kernels._rk4`). At the start of every RK4 step a joint at rest stays
+held (q̈ = 0, q̇ exactly 0) while the friction torque that holds it is within its breakaway (static)
+level; else it is released towards that torque. A sliding joint keeps its side's friction through
+the step's stages, and one whose velocity reaches zero within the step stops there, so the law leaves
+no chatter. In motion the friction falls from the breakaway level to Coulomb's along the Stribeck
+curve exp(−(q̇/v_s)²). StickSlip(static=1) is the exact sign law (breakaway at the Coulomb level).
 
 Plant mismatch (`Mismatch`): per run, the mass and inertia of one body scaled (a payload on the
 last link) and each joint's friction scaled. The dynamics are linear in the inertial parameters, so
@@ -31,9 +38,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from fdi.robots import Robot
+from fdi.robots.compiled import ARMATURE, COULOMB, MASS, STATIC, STRIBECK, VISCOUS
 from fdi.robots.dynamics import solve_spd
 from fdi.sim.faults import Fault, Schedule
 from fdi.validation import as_tensor, check_finite, check_trailing_shape, finite_number, integer
@@ -83,17 +92,53 @@ class Mismatch:
                 if v is not None}
 
 
+@dataclass(frozen=True)
+class StickSlip:
+    """Coulomb friction with stiction (see the module docstring): a joint at rest holds until the
+    torque on it exceeds its breakaway level, `static` × its Coulomb level (≥ 1; 1 is the sign law);
+    in motion the friction falls from that level to Coulomb's along exp(−(q̇/`stribeck_velocity`)²)
+    (rad/s). Each a number, one per joint (n,), or one per run and joint (B, n)."""
+
+    static: float | torch.Tensor = 1.0
+    stribeck_velocity: float | torch.Tensor = 0.01
+
+    def tensors(self, robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
+        """(static, stribeck_velocity) as tensors of shape (n,) or (B, n); clear errors for bad values."""
+        out = []
+        for name, x, low in (("static", self.static, 1.0), ("stribeck_velocity", self.stribeck_velocity, 0.0)):
+            x = as_tensor(f"stick_slip.{name}", x, dtype=robot.dtype, device=robot.device)
+            if x.dim() > 2 or (x.dim() >= 1 and x.shape[-1] != robot.dof):
+                raise ValueError(f"stick_slip.{name}: expected a number, {robot.dof} values or (runs, {robot.dof}), "
+                                 f"got shape {tuple(x.shape)}")
+            if not bool((torch.isfinite(x) & (x >= low) & ((x > 0) if low == 0 else True)).all()):
+                bound = ">= 1 (breakaway at or above the Coulomb level)" if low else "> 0 rad/s"
+                raise ValueError(f"stick_slip.{name}: expected values {bound}, got {x.tolist()}")
+            out.append(x.expand(robot.dof) if x.dim() == 0 else x)
+        return out[0], out[1]
+
+    def record(self) -> dict:
+        return {k: (v.tolist() if isinstance(v, torch.Tensor) else v)
+                for k, v in (("static", self.static), ("stribeck_velocity", self.stribeck_velocity))}
+
+
 class Plant:
     """The true arm: `robot`'s dynamics (armature and friction as loaded) with smoothed Coulomb
-    friction (see the module docstring), faults applied by the integrator; with a `Mismatch`, each
-    run's own payload and friction."""
+    friction, or with stiction (`stick_slip`, coulomb_velocity = 0; see the module docstring), faults
+    applied by the integrator; with a `Mismatch`, each run's own payload and friction."""
 
-    def __init__(self, robot: Robot, coulomb_velocity: float = COULOMB_VELOCITY, mismatch: Mismatch | None = None):
+    def __init__(self, robot: Robot, coulomb_velocity: float = COULOMB_VELOCITY, mismatch: Mismatch | None = None,
+                 stick_slip: StickSlip | None = None):
         if not isinstance(robot, Robot):
             raise TypeError(f"robot: expected an fdi.robots.Robot, got {type(robot).__name__}")
         self.robot = robot
         self.coulomb_velocity = finite_number("coulomb_velocity", coulomb_velocity, at_least=0, unit="rad/s")
+        if stick_slip is not None and coulomb_velocity > 0:
+            raise ValueError(f"stick_slip: the stick-slip law replaces the tanh smoothing; pass coulomb_velocity=0 "
+                             f"with it, got {coulomb_velocity:g} rad/s")
+        self.stick_slip = StickSlip() if stick_slip is None and coulomb_velocity == 0 else stick_slip
         self._smooth = coulomb_velocity > 0 and bool((robot.coulomb != 0).any())
+        # a law with a discontinuity at rest needs the compiled RK4's stick test
+        self.discontinuous = self.stick_slip is not None and bool((robot.coulomb != 0).any())
         if self._smooth:
             # the robot's sign-law Coulomb term is replaced by the smooth one in `acceleration`
             self._dynamics = robot.with_parameters(coulomb=torch.zeros_like(robot.coulomb))
@@ -104,6 +149,31 @@ class Plant:
         self.mismatch = mismatch
         if mismatch is not None:
             self._split_parameters(mismatch)
+        self._static = None if self.stick_slip is None else self.stick_slip.tensors(robot)
+        self._constants = self._compiled_constants()
+
+    def _compiled_constants(self):
+        """The compiled RK4's constants (R, n, WIDTH): the robot's, with each run's payload, friction
+        scales and breakaway levels (R = B) where they differ per run; None on the torch path."""
+        base = self.robot.compiled_constants()
+        if base is None:
+            return None
+        m = self.mismatch
+        sizes = {len(x) for x in ((m.payload, m.friction) if m is not None else ()) if x is not None}
+        sizes |= {len(x) for x in self._static or () if x.dim() == 2}
+        if len(sizes) > 1:
+            raise ValueError(f"mismatch and stick_slip: per-run values for different numbers of runs {sorted(sizes)}")
+        runs = sizes.pop() if sizes else 1
+        constants = np.repeat(base[None], runs, axis=0)
+        if self._static is not None:
+            static, stribeck = (x.detach().cpu().numpy() for x in self._static)
+            constants[:, :, STATIC:STRIBECK] = constants[:, :, COULOMB:STATIC] * static[..., None]
+            constants[:, :, STRIBECK] = stribeck
+        if m is not None and m.payload is not None:
+            constants[:, m.link, MASS:ARMATURE] *= m.payload.detach().cpu().numpy()[:, None]
+        if m is not None and m.friction is not None:
+            constants[:, :, VISCOUS:STRIBECK] *= m.friction.detach().cpu().numpy()[..., None]
+        return np.ascontiguousarray(constants)
 
     def _split_parameters(self, mismatch: Mismatch) -> None:
         """The frictionless rigid dynamics without body `link` (`_rest`) and of that body alone (`_body`)."""
@@ -127,10 +197,17 @@ class Plant:
         return s * (self._coulomb_mean + self._coulomb_skew * s)
 
     def friction(self, qd: torch.Tensor) -> torch.Tensor:
-        """The model's friction torque at velocities qd (B, n): viscous plus (smoothed) Coulomb."""
+        """The friction torque of joints sliding at velocities qd (B, n): viscous plus (smoothed)
+        Coulomb, or with stiction its sliding branch (the Stribeck curve; 0 at rest, where the stick
+        test of the RK4 step decides)."""
         if self._smooth:
             return self.robot.viscous * qd + self.coulomb(qd)
-        return self.robot.friction(qd)
+        if not self.discontinuous:
+            return self.robot.friction(qd)
+        static, stribeck = self._static
+        coulomb = torch.where(qd > 0, self.robot.coulomb[:, 0], self.robot.coulomb[:, 1])
+        level = coulomb + (static - 1) * coulomb * torch.exp(-(qd / stribeck) ** 2)
+        return self.robot.viscous * qd + torch.where(qd == 0, 0.0, level)
 
     def acceleration(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor,
                      locked: torch.Tensor | None = None) -> torch.Tensor:
@@ -186,7 +263,13 @@ class Plant:
 
     def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor, h: float,
              locked: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-        """One classical RK4 step of length h with the applied torque tau held."""
+        """One classical RK4 step of length h with the applied torque tau held (the torch path, for
+        gradients or other dtypes: smooth friction laws only)."""
+        if self.discontinuous:
+            raise ValueError("the stick-slip and sign friction laws are integrated by the compiled RK4 only "
+                             "(float64 on the CPU, no gradient, compiled kernels on); this plant's robot "
+                             f"({self.robot.dtype}, {self.robot.device}, compiled={self.robot.compiled}) needs the "
+                             "torch path: use the tanh law (coulomb_velocity > 0) with it")
         a1 = self._stage(q, qd, tau, locked)
         v2 = qd + 0.5 * h * a1
         a2 = self._stage(q + 0.5 * h * qd, v2, tau, locked)
@@ -200,7 +283,8 @@ class Plant:
                 locked: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """`substeps` RK4 steps (`step`); in one call of the robot's compiled kernels when it can
         (float64, no gradient: Robot.compiled_rk4), which saves the torch ops of every stage."""
-        fast = self.robot.compiled_rk4(q, qd, tau, h, substeps, coulomb_velocity=self.coulomb_velocity, locked=locked)
+        fast = self.robot.compiled_rk4(q, qd, tau, h, substeps, coulomb_velocity=self.coulomb_velocity, locked=locked,
+                                       constants=self._constants)
         if fast is not None:
             return fast
         for _ in range(substeps):

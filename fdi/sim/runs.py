@@ -26,7 +26,7 @@ from fdi.sim.faults import Fault, fault_from_dict
 FORMAT = "fdi.sim.Runs"
 FORMAT_VERSION = 1
 # Bump when a code change alters simulated data, so that cached files are not reused.
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 DEFAULT_CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fdi" / "sim"
 
 # Tensor fields and their shapes: B runs, T sample intervals, n joints.

@@ -20,7 +20,8 @@ from fdi.files import read_cache_entry
 from fdi.robots import Robot
 from fdi.sim.control import PID, ComputedTorque, PerRun, Quintic, Segments
 from fdi.sim.faults import Fault, Schedule, check_faults
-from fdi.sim.plant import COULOMB_VELOCITY, Integrator, Mismatch, Plant, check_dt, check_substeps, default_substeps
+from fdi.sim.plant import (COULOMB_VELOCITY, Integrator, Mismatch, Plant, StickSlip, check_dt, check_substeps,
+                           default_substeps)
 from fdi.sim.runs import Runs, settings_key
 from fdi.validation import as_tensor, integer
 
@@ -53,7 +54,7 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
              controller: ComputedTorque | PID | PerRun | None = None, faults: Sequence[Fault | None] | None = None,
              fault_names: Sequence[str] | None = None, n_catalogue: int | None = None, noise: Noise = Noise(),
              feedback: str = "noise_free", dither: float | Sequence[float] = 0.0, mismatch: Mismatch | None = None,
-             joint_stops: bool = False,
+             stick_slip: StickSlip | None = None, joint_stops: bool = False,
              substeps: int | None = None, coulomb_velocity: float = COULOMB_VELOCITY, seed: int = 0,
              cache_dir: str | Path | None = None, settings: Mapping | None = None,
              progress: Callable[[int, int], object] | None = None) -> Runs:
@@ -73,7 +74,8 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
     command at every sample, within the torque limits, and recorded in `tau`: the excitation an
     identification experiment injects so that data from a tracking loop, where τ otherwise follows
     from the state, shows how the arm responds to the torque. mismatch: per-run payload and friction
-    of the true arm (`fdi.sim.Mismatch`). joint_stops: a joint reaching a limit stops there
+    of the true arm (`fdi.sim.Mismatch`). stick_slip: the plant's friction with stiction
+    (`fdi.sim.StickSlip`, with coulomb_velocity = 0; per-run values (B, n) allowed). joint_stops: a joint reaching a limit stops there
     (inelastic, at the sample rate: e.g. a free-swinging link falling onto its stop) instead of
     raising SimulationError. substeps, coulomb_velocity: see `fdi.sim.rollout`.
     seed: seeds the noise. cache_dir: if given, the result is cached there under a hash of every
@@ -116,7 +118,7 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
         raise ValueError(f"dither: expected a standard deviation >= 0 or {n} of them, got {dither.tolist()}")
     dither = dither.expand(n)
     dithered = bool((dither > 0).any())  # no extra draws without dither: the noise stays as it was
-    plant = Plant(robot, coulomb_velocity, mismatch)
+    plant = Plant(robot, coulomb_velocity, mismatch, stick_slip)
     models = controller.models()
 
     record = {
@@ -134,6 +136,8 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
         record["n_catalogue"] = n_catalogue
     if mismatch is not None:
         record["mismatch"] = mismatch.record()
+    if stick_slip is not None:
+        record["stick_slip"] = stick_slip.record()
     if joint_stops:
         record["joint_stops"] = True
     try:

@@ -37,7 +37,11 @@ Config schema (defaults in brackets; angles in rad, times in s):
         loaded instead;  fixed_joints [{}]: {joint name: value} moving joints held still (grippers,
         other branches);  armature [true], friction [true]: the plant's motor model
     dt: sample period;  substeps [ceil(dt / 2.5 ms)]: RK4 steps per sample
-    coulomb_velocity [0.05]: Coulomb smoothing velocity (0: exact sign law)
+    coulomb_velocity [0.05]: Coulomb smoothing velocity of the tanh law (and of the nominal model)
+    friction_law [tanh] | sign | stick_slip: the plant's Coulomb friction (fdi.sim.plant): smooth,
+        or with stiction, breaking away at static_friction [1.3 for stick_slip, 1 for sign] × the
+        Coulomb level (a number or one per joint) and falling to it along the Stribeck curve with
+        stribeck_velocity [0.01] rad/s
     reference: duration; named: {start, goal} (the paper's motion); margin [0]: kept from the
         joint limits by random starts/goals; max_displacement [inf], min_displacement [0]: bounds
         on |goal − start| per joint
@@ -59,7 +63,9 @@ Config schema (defaults in brackets; angles in rad, times in s):
         ramp [0.25] (trapezoid's acceleration fraction), margin, max_displacement,
         min_displacement [the reference's]}; a number instead of [lo, hi] is fixed
       plant: {payload: [lo, hi] scale of body payload_link's mass and inertia, payload_link [last],
-        friction_scale: [lo, hi] per joint}, drawn uniformly per trajectory
+        friction_scale: [lo, hi] per joint, friction_law: a law or a list of laws (one drawn per
+        trajectory; the robot's by default), static_friction: [lo, hi] breakaway ratio per joint of
+        the stick_slip law, stribeck_velocity: [lo, hi] rad/s per joint}, drawn uniformly per trajectory
       controller: {type, kp, kd, ki, torque_limits, nominal} (missing torque_limits and nominal
         from the robot's controller), or a list of them, one drawn uniformly per trajectory
     nominal: {identify [false], split [mlp]: the recorded split to identify from, iterations [200],
@@ -82,7 +88,7 @@ from fdi.sim.control import (PID, PROFILES, ComputedTorque, PerRun, Quintic, Seg
                              random_waypoints)
 from fdi.sim.faults import Fault, fault_from_dict
 from fdi.sim.identify import Transitions, identify, load_parameters, save_parameters
-from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, check_dt
+from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, StickSlip, check_dt
 from fdi.sim.recording import read_recording, recording_runs
 from fdi.sim.runs import Runs
 from fdi.sim.simulate import Noise, simulate
@@ -93,7 +99,7 @@ IDENTIFIED_FILE = "identified_model.json"  # the identified nominal model, besid
 
 # `fdi`: the detector's settings (read by fdi.pipeline), ignored here.
 ROBOT_FIELDS = {"name", "urdf", "fixed_joints", "armature", "friction", "dt", "substeps", "coulomb_velocity",
-                "reference", "controller", "noise", "faults", "data", "fdi", "nominal"}
+                "friction_law", "static_friction", "stribeck_velocity", "reference", "controller", "noise", "faults", "data", "fdi", "nominal"}
 SPLIT_FIELDS = {"trajectories", "samples", "conditions", "motion", "window", "onset", "stop", "noise", "dither",
                 "recording", "plant", "controller", "joint_stops"}
 NOMINAL_FIELDS = {"identify", "split", "iterations", "prior", "parameters"}
@@ -259,6 +265,8 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
         raise ConfigError(f"{where}.stop: {stop} is not after the onset (up to {int(onset.max())})")
     reps = len(templates)
     mismatch = _mismatch(f"{where}.plant", spec["plant"], robot, count, generator, reps) if "plant" in spec else None
+    coulomb_velocity, stick_slip = _friction_law(f"{where}.plant", cfg, spec.get("plant", {}), robot, count,
+                                                 generator, reps)
     robot_controller = cfg.get("controller", {})
     if "controller" in spec:
         controller = _split_controller(f"{where}.controller", spec["controller"], robot_controller, robot, count,
@@ -281,9 +289,9 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     try:
         runs = simulate(robot, reference, W + samples, dt, controller=controller, faults=run_faults,
                         fault_names=names, n_catalogue=len(faults), noise=Noise(**noise_cfg),
-                        dither=spec.get("dither", 0.0), mismatch=mismatch, joint_stops=spec.get("joint_stops", False),
-                        feedback=robot_controller.get("feedback", "noise_free"),
-                        substeps=cfg.get("substeps"), coulomb_velocity=cfg.get("coulomb_velocity", COULOMB_VELOCITY),
+                        dither=spec.get("dither", 0.0), mismatch=mismatch, stick_slip=stick_slip,
+                        joint_stops=spec.get("joint_stops", False), feedback=robot_controller.get("feedback", "noise_free"),
+                        substeps=cfg.get("substeps"), coulomb_velocity=coulomb_velocity,
                         seed=int(torch.randint(2 ** 62, (1,), generator=generator)), cache_dir=cache_dir,
                         progress=progress, settings={"split": split, "seed": seed, "split_config": _settled(spec),
                                   # only what this split depends on, so that editing another split or
@@ -374,7 +382,7 @@ def _segments(where: str, section, ref_cfg: dict, robot: robots.Robot, count: in
 def _mismatch(where: str, section, robot: robots.Robot, count: int, generator: torch.Generator,
               reps: int) -> Mismatch:
     """Per-trajectory payload and friction scales, repeated over the conditions."""
-    p = _check_fields(where, section, {"payload", "friction_scale", "payload_link"})
+    p = _check_fields(where, section, {"payload", "friction_scale", "payload_link"} | FRICTION_LAW_FIELDS)
     link = _int(f"{where}.payload_link", p.get("payload_link", robot.dof - 1))
     if link >= robot.dof:
         raise ConfigError(f"{where}.payload_link: body {link} does not exist (the robot has {robot.dof})")
@@ -385,6 +393,43 @@ def _mismatch(where: str, section, robot: robots.Robot, count: int, generator: t
         friction = _uniform(_range(f"{where}.friction_scale", p["friction_scale"]), (count, robot.dof),
                             generator).repeat(reps, 1)
     return Mismatch(*(None if x is None else x.to(robot.dtype) for x in (payload, friction)), link=link)
+
+
+FRICTION_LAWS = ("tanh", "sign", "stick_slip")
+FRICTION_LAW_FIELDS = {"friction_law", "static_friction", "stribeck_velocity"}
+STATIC_FRICTION, STRIBECK_VELOCITY = 1.3, 0.01  # the stick_slip law's defaults (docs/simulation.md)
+
+
+def _friction_law(where: str, cfg: Mapping, section: Mapping, robot: robots.Robot, count: int,
+                  generator: torch.Generator, reps: int) -> tuple[float, StickSlip | None]:
+    """The plant's (coulomb_velocity, StickSlip or None): the robot's law, or the split's drawn per
+    trajectory (repeated over the conditions, so that a faulty run and its twin share the plant)."""
+    laws = section.get("friction_law", cfg.get("friction_law", "tanh"))
+    laws = laws if isinstance(laws, list) else [laws]
+    name = f"{where}.friction_law" if "friction_law" in section else "friction_law"
+    for law in laws:
+        if law not in FRICTION_LAWS:
+            raise ConfigError(f"{name}: unknown friction law {law!r}; expected one of {list(FRICTION_LAWS)}")
+    if laws == ["tanh"]:
+        return cfg.get("coulomb_velocity", COULOMB_VELOCITY), None
+    if "tanh" in laws:
+        raise ConfigError(f"{name}: the tanh law cannot be drawn with the laws with stiction, got {laws}")
+
+    def per_joint(key: str, default: float) -> torch.Tensor:
+        if key in section:
+            return _uniform(_range(f"{where}.{key}", section[key]), (count, robot.dof), generator)
+        value = torch.as_tensor(cfg.get(key, default), dtype=torch.float64)
+        return value.expand(count, robot.dof) if value.dim() == 0 else value.expand(count, -1)
+    static, stribeck = per_joint("static_friction", STATIC_FRICTION), per_joint("stribeck_velocity", STRIBECK_VELOCITY)
+    drawn = torch.randint(len(laws), (count,), generator=generator).tolist() if len(laws) > 1 else [0] * count
+    sign = torch.tensor([laws[k] == "sign" for k in drawn])
+    static = torch.where(sign[:, None], 1.0, static)
+    try:
+        law = StickSlip(static.repeat(reps, 1).to(robot.dtype), stribeck.repeat(reps, 1).to(robot.dtype))
+        law.tensors(robot)
+    except ValueError as err:
+        raise ConfigError(f"{where}: {err}") from None
+    return 0.0, law
 
 
 ROBOT_CONTROLLER_FIELDS = CONTROLLER_FIELDS | {"feedback"}

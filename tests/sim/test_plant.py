@@ -239,17 +239,34 @@ def test_batch_equals_one_by_one():
         torch.testing.assert_close(qd[b:b + 1], qd1, rtol=0, atol=ROUNDING)
 
 
-@pytest.mark.parametrize("coulomb_velocity", [0.05, 0.0], ids=["smoothed", "sign_law"])
-def test_compiled_integration_matches_the_torch_stages(coulomb_velocity):
+def test_compiled_integration_matches_the_torch_stages():
     """Plant.advance runs the robot's compiled RK4 (float64, no gradient); the torch stages of
     Plant.step must give the same runs, locked and free-swinging joints included."""
     robot, q0, qd0, tau = random_puma_batch(seed=12)
     B = len(q0)
     faults = [sim.LockedJoint(2, start=3), sim.FreeSwinging(0, start=1, stop=6), None, sim.LockedJoint(5, start=0)]
-    runs = [sim.rollout(r, q0, qd0, tau, DT, faults, coulomb_velocity=coulomb_velocity)
-            for r in (robot, robot.with_compiled(False))]
+    runs = [sim.rollout(r, q0, qd0, tau, DT, faults) for r in (robot, robot.with_compiled(False))]
     for compiled, torch_path in zip(*runs):
         assert_rel(compiled.reshape(B, -1), torch_path.reshape(B, -1), rtol=REORDERED_RTOL)
+
+
+def test_compiled_integration_of_a_mismatched_plant_matches_the_torch_stages():
+    """Each run's payload and friction scales reach the compiled RK4 (its per-run constants)."""
+    robot, q0, qd0, tau = random_puma_batch(seed=13)
+    B = len(q0)
+    g = torch.Generator().manual_seed(3)
+    mismatch = sim.Mismatch(payload=1 + torch.rand(B, generator=g, dtype=torch.float64),
+                            friction=0.5 + torch.rand(B, 6, generator=g, dtype=torch.float64))
+    ends = []
+    for r in (robot, robot.with_compiled(False)):
+        plant = sim.Plant(r, mismatch=mismatch)
+        q, qd = q0, qd0
+        for t in range(tau.shape[1]):
+            q, qd = plant.advance(q, qd, tau[:, t], DT / SUBSTEPS, SUBSTEPS, None)
+        ends.append(torch.cat([q, qd], 1))
+    assert_rel(ends[0], ends[1], rtol=REORDERED_RTOL)
+    nominal = sim.rollout(robot, q0, qd0, tau, DT, substeps=SUBSTEPS)
+    assert (ends[0] - torch.cat([nominal[0][:, -1], nominal[1][:, -1]], 1)).abs().max() > 1e-3
 
 
 def test_default_substeps_bound_the_internal_step():

@@ -193,6 +193,10 @@ def test_a_fault_that_does_not_change_the_motion_is_marked():
     (lambda s: s.update(controller={"kp": 1, "kd": 1, "ki": 1}), r"controller.ki: only a pid controller"),
     (lambda s: s.update(plant={"payload": [1.2, 0.8]}), r"plant.payload: needs 0.0 <= lo <= hi"),
     (lambda s: s.update(plant={"payload_link": 4}), r"plant.payload_link: body 4 does not exist"),
+    (lambda s: s.update(plant={"friction_law": "lugre"}), r"plant.friction_law: unknown friction law 'lugre'"),
+    (lambda s: s.update(plant={"friction_law": ["tanh", "sign"]}), r"plant.friction_law: the tanh law cannot be drawn"),
+    (lambda s: s.update(plant={"friction_law": "stick_slip", "static_friction": [0.5, 1.2]}),
+     r"plant: stick_slip.static: expected values >= 1"),
     (lambda s: s.update(conditions=[{"type": "loss_of_effectiveness", "joint": 0, "factor": 0.3}]),
      r"conditions\[0\]: bad fields for a 'loss_of_effectiveness' fault"),
     (lambda s: s.update(conditions=[{"type": "locked", "joint": 3}]), r"conditions\[0\]: joint 3 does not exist"),
@@ -204,3 +208,28 @@ def test_scenario_config_errors_name_the_field(edit, message):
     edit(spec)
     with pytest.raises(ConfigError, match=message):
         sim.make_split(cfg, "scenario_test")
+
+
+def test_a_split_draws_each_trajectorys_friction_law_and_its_twins_share_it():
+    """plant.friction_law as a list: each trajectory's plant has the sign law (breakaway at Coulomb)
+    or stiction with its own breakaway ratio and Stribeck velocity, the same under every condition;
+    joints at rest in the holds stay exactly still."""
+    cfg = plain(compose("puma560"))
+    cfg["data"]["sticky"] = {"trajectories": 6, "samples": 120, "onset": 60, "joint_stops": True,
+                             "motion": {"segments": 1, "duration": 0.5, "hold": [0.2, 0.4], "max_displacement": 0.5,
+                                        "min_displacement": 0.2},
+                             "plant": {"friction_law": ["sign", "stick_slip"], "static_friction": [1.2, 1.5],
+                                       "stribeck_velocity": [0.005, 0.02]},
+                             "conditions": ["none", "free_swinging_joint1"]}
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="simulate: .* commanded torques saturated")
+        runs = sim.make_split(cfg, "sticky")
+    law = runs.settings["stick_slip"]
+    static = torch.tensor(law["static"])
+    assert static.shape == (12, 6) and torch.equal(static[:6], static[6:])       # twins share the plant
+    rows = static.eq(1).all(1)
+    assert 0 < int(rows[:6].sum()) < 6                                           # both laws were drawn
+    assert bool(((static[~rows] >= 1.2) & (static[~rows] <= 1.5)).all())
+    assert runs.settings["coulomb_velocity"] == 0
+    still = runs.qd_true[:6, :15]                       # the hold before the motion: stuck, not creeping
+    assert torch.equal(still, torch.zeros_like(still))
