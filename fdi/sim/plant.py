@@ -196,15 +196,15 @@ class Plant:
         s = torch.tanh(qd / self.coulomb_velocity)
         return s * (self._coulomb_mean + self._coulomb_skew * s)
 
-    def friction(self, qd: torch.Tensor) -> torch.Tensor:
-        """The friction torque of joints sliding at velocities qd (B, n): viscous plus (smoothed)
-        Coulomb, or with stiction its sliding branch (the Stribeck curve; 0 at rest, where the stick
-        test of the RK4 step decides)."""
+    def friction(self, qd: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
+        """The friction torque of joints sliding at velocities qd (B, n), or (R, n) of the runs `rows`:
+        viscous plus (smoothed) Coulomb, or with stiction its sliding branch (the Stribeck curve; 0
+        at rest, where the stick test of the RK4 step decides)."""
         if self._smooth:
             return self.robot.viscous * qd + self.coulomb(qd)
         if not self.discontinuous:
             return self.robot.friction(qd)
-        static, stribeck = self._static
+        static, stribeck = (x if x.dim() == 1 or rows is None else x[rows] for x in self._static)
         coulomb = torch.where(qd > 0, self.robot.coulomb[:, 0], self.robot.coulomb[:, 1])
         level = coulomb + (static - 1) * coulomb * torch.exp(-(qd / stribeck) ** 2)
         return self.robot.viscous * qd + torch.where(qd == 0, 0.0, level)
@@ -234,7 +234,7 @@ class Plant:
             scale = m.payload if rows is None else m.payload[rows]
             M_body, bias_body = self._body.mass_matrix_and_bias(q, qd)
             M, bias = M + scale[:, None, None] * M_body, bias + scale[:, None] * bias_body
-        friction = self.friction(qd)
+        friction = self.friction(qd, rows)
         if m.friction is not None:
             friction = (m.friction if rows is None else m.friction[rows]) * friction
         return M, bias + friction

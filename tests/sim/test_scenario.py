@@ -220,13 +220,13 @@ def test_a_split_draws_each_trajectorys_friction_law_and_its_twins_share_it():
                                         "min_displacement": 0.2},
                              "plant": {"friction_law": ["sign", "stick_slip"], "static_friction": [1.2, 1.5],
                                        "stribeck_velocity": [0.005, 0.02]},
-                             "conditions": ["none", "free_swinging_joint1"]}
+                             "conditions": ["none", "free_swinging_joint1", {"type": "locked", "joint": 2}]}
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="simulate: .* commanded torques saturated")
         runs = sim.make_split(cfg, "sticky")
     law = runs.settings["stick_slip"]
     static = torch.tensor(law["static"])
-    assert static.shape == (12, 6) and torch.equal(static[:6], static[6:])       # twins share the plant
+    assert static.shape == (18, 6) and torch.equal(static[:6], static[6:12])     # twins share the plant
     rows = static.eq(1).all(1)
     assert 0 < int(rows[:6].sum()) < 6                                           # both laws were drawn
     assert bool(((static[~rows] >= 1.2) & (static[~rows] <= 1.5)).all())
