@@ -43,7 +43,8 @@ from fdi.models.classifier import RBFClassifier
 from fdi.rbf.callbacks import FSCallback, GRRCallback, LRRCallback, SOMCallback
 from fdi.rbf.fit import check_options
 from fdi.residuals import (GENERATORS, MLPResidual, ModelResidual, MomentumResidual, ResidualGenerator,
-                           ResidualMLP, train_hybrid_residual, train_mlp_residual)
+                           ResidualMLP, columns, train_hybrid_residual, train_mlp_residual)
+from fdi.residuals.friction import MODES as FRICTION_BAND_MODES, fit_band, pattern_speed
 from fdi.sim import Runs, data_identity, identify_nominal, make_split, nominal_model, nominal_robot
 from fdi.scalars import finite_number, integer
 from fdi.sim.derive import experiment_config
@@ -140,6 +141,9 @@ def check_residual(res: Mapping) -> None:
         raise ConfigError(f"residual.kind: {res['kind']!r} is not one of {sorted(GENERATORS)} (residual=...)")
     if res["feature_scale"] not in ("none", "std"):
         raise ConfigError(f"residual.feature_scale: {res['feature_scale']!r} is not 'none' or 'std'")
+    band = (res.get("friction_band") or {}).get("mode", "none")
+    if band not in ("none", *FRICTION_BAND_MODES):
+        raise ConfigError(f"residual.friction_band.mode: {band!r} is not one of {['none', *FRICTION_BAND_MODES]}")
     radii = res["radii"]
     if radii is None:
         return
@@ -239,11 +243,14 @@ def train_residual(cfg: Mapping, data: dict[str, Runs], logger: TensorBoardLogge
     try:
         model = residual_model(cfg, run_dir)
         if kind == "momentum":
-            return MomentumResidual(joints, model, dt=dt, gain=res["gain"], coulomb_velocity=res["coulomb_velocity"])
-        generator = ModelResidual(joints, model, dt=dt, substeps=res["substeps"],
-                                  coulomb_velocity=res["coulomb_velocity"])
+            observer = MomentumResidual(joints, model, dt=dt, gain=res["gain"], coulomb_velocity=res["coulomb_velocity"])
+        else:
+            generator = ModelResidual(joints, model, dt=dt, substeps=res["substeps"],
+                                      coulomb_velocity=res["coulomb_velocity"])
     except (TypeError, ValueError) as err:  # e.g. a gain <= 0
         raise ConfigError(f"residual ({kind}): {err}") from err
+    if kind == "momentum":
+        return with_friction_band(observer, res.get("friction_band") or {}, data)
     if kind == "model":
         return generator
     steps = cfg["mlp"]["max_steps"]
@@ -253,6 +260,25 @@ def train_residual(cfg: Mapping, data: dict[str, Runs], logger: TensorBoardLogge
                                    **mlp_settings(cfg["mlp"], cfg["seed"]))
     fit.save_checkpoint(run_dir / "checkpoints" / "mlp.ckpt")
     return hybrid
+
+
+def with_friction_band(observer: MomentumResidual, band: Mapping, data: dict[str, Runs]) -> MomentumResidual:
+    """The observer with `residual.friction_band` fitted on the fault-free patterns of its split
+    (`fdi.residuals.friction.fit_band`), or as it is for mode none."""
+    if band.get("mode", "none") == "none":
+        return observer
+    split = band.get("split")
+    if split not in data:
+        raise ConfigError(f"residual.friction_band.split: {split!r} is not a split of this run ({sorted(data)})")
+    runs = data[split]
+    residual = observer.residuals(runs.q, runs.qd, runs.tau)
+    residual = residual.masked_fill((runs.labels != 0).unsqueeze(-1), math.nan)  # fault-free time only
+    with config_errors("residual.friction_band: "):
+        fitted = fit_band(band["mode"], residual, pattern_speed(runs.qd, columns(observer.joints)),
+                          band["velocity"], band.get("quantile", 0.999))
+    log.info("friction band (%s, fitted on %s): rest %s, motion %s", fitted.mode, split,
+             [round(x, 3) for x in fitted.rest], [round(x, 3) for x in fitted.motion])
+    return observer.with_friction_band(fitted)
 
 
 def fault_free(runs: Runs) -> Runs:
@@ -372,14 +398,21 @@ def evaluate(detector: Detector, classifier: RBFClassifier, test: Runs) -> tuple
 
 
 def split_metrics(detector: Detector, runs: Runs) -> dict:
-    """`fdi.detect.metrics.operation_metrics` of the detector on a split's runs, with the runs'
-    length and the generator's fault-free residual rms per joint (before any fault's onset)."""
+    """`fdi.detect.metrics.operation_metrics` of the detector on a split's runs, counting the faults
+    that change the motion by more than three times the velocity noise (`Runs.noise_relative_change`;
+    the counts with any change, `MOTION_CHANGE`, beside them), with the runs' length and the
+    generator's fault-free residual rms per joint (before any fault's onset)."""
     detection = detector.detect(runs.q, runs.qd, runs.tau)
-    metrics = operation_metrics(detection.held_alarms(), runs.labels, runs.dt, n_catalogue=runs.n_catalogue,
-                                scores=detection.scores, changed=runs.changes_motion()).as_dict()
+    alarms, threshold = detection.held_alarms(), runs.noise_relative_change()
+    metrics = operation_metrics(alarms, runs.labels, runs.dt, n_catalogue=runs.n_catalogue, scores=detection.scores,
+                                changed=runs.changes_motion(threshold)).as_dict()
+    any_change = operation_metrics(alarms, runs.labels, runs.dt, n_catalogue=runs.n_catalogue,
+                                   changed=runs.changes_motion()).as_dict()
     residual = detector.residual.residuals(runs.q, runs.qd, runs.tau)
-    return {**metrics, "patterns_per_run": runs.intervals,
-            "residual_rms_fault_free": residual_rms(residual, runs.labels)}
+    return {**metrics, "motion_change_threshold": threshold,
+            "any_change": {k: any_change[k] for k in ("catalogue_runs", "missed_any", "missed_any_rate", "unknown_runs",
+                                                      "unknown_detected", "unknown_detection_rate")},
+            "patterns_per_run": runs.intervals, "residual_rms_fault_free": residual_rms(residual, runs.labels)}
 
 
 def calibrated(detector: Detector, runs: Runs, options: Mapping) -> tuple[Detector, Calibration]:

@@ -117,6 +117,8 @@ class OperationMetrics:
     missed_any_rate: float | None
     misisolated: int
     misisolated_rate: float | None
+    first_right: int
+    first_right_rate: float | None
     isolation_accuracy: list[float | None]
     unknown_runs: int
     unknown_detected: int
@@ -148,7 +150,9 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     - isolation: the first declaration of a catalogue class while the fault acts (an unknown-fault
       declaration before it neither isolates nor misisolates); isolation_accuracy[k − 1]: catalogue
       runs of class k where it is k, over the catalogue runs of class k (None without any);
-      misisolated: catalogue runs where it is another class, over the catalogue runs.
+      misisolated: catalogue runs where it is another class, over the catalogue runs;
+      first_right: catalogue runs whose first declaration of any alarm (an unknown-fault one
+      included) while the fault acts names their class, over the catalogue runs.
     - unknown_detection_rate: runs of a class outside the catalogue, fault changing the motion,
       with a declaration of any fault while it acts.
     - auc: ROC AUC of the fault score, fault-free-time patterns against patterns where a fault that
@@ -200,6 +204,9 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
         n = int(runs_k.sum())
         isolation.append(int((runs_k & (first < T) & (first_class == k)).sum()) / n if n else None)
     misisolated = int((catalogue & (first < T) & (first_class != true_class)).sum())
+    first_any = torch.where(active & (alarms != 0), t, T).min(1).values
+    first_alarm = alarms.gather(1, first_any.clamp_max(T - 1)[:, None])[:, 0] if T else true_class
+    first_right = int((catalogue & (first_any < T) & (first_alarm == true_class)).sum())
     false_alarm_runs = int((declaration & fault_free).any(1).sum())
 
     auc = None
@@ -228,7 +235,8 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
         delay_p95_ms=None if p95 is None else p95 * dt * 1000,
         unchanged_runs=int((faulty & ~changed).sum()), catalogue_runs=int(catalogue.sum()),
         missed_any=missed, missed_any_rate=share(missed, int(catalogue.sum())), misisolated=misisolated,
-        misisolated_rate=share(misisolated, int(catalogue.sum())), isolation_accuracy=isolation,
+        misisolated_rate=share(misisolated, int(catalogue.sum())), first_right=first_right,
+        first_right_rate=share(first_right, int(catalogue.sum())), isolation_accuracy=isolation,
         unknown_runs=int(unknown.sum()), unknown_detected=int((unknown & declared).sum()),
         unknown_detection_rate=share(int((unknown & declared).sum()), int(unknown.sum())), auc=auc)
 

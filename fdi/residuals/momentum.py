@@ -14,19 +14,22 @@ the exact solution of that first-order filter is
 stable for every K > 0. Cᵀq̇ = ∂T/∂q with T = ½q̇ᵀM(q)q̇ (the Christoffel identity, whatever the
 factorisation of C), taken by autograd through the nominal model. The friction term uses the
 nominal model's sign-law Coulomb friction smoothed as the simulator smooths it (`fdi.sim.plant`).
-A non-finite sample restarts the observer at the next finite one.
+A non-finite sample restarts the observer at the next finite one. With a `FrictionBand`
+(`fdi.residuals.friction`) the output is the estimate transformed by the band at the pattern's
+speed, so that friction's uncertainty near rest is not taken for a fault.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
 
 from fdi import robots
 from fdi.residuals.base import DTYPE, ResidualStream, all_finite, columns
+from fdi.residuals.friction import FrictionBand, pattern_speed
 from fdi.residuals.physics import PhysicsResidual, finite_rows, zero_nonfinite
 from fdi.sim.plant import COULOMB_VELOCITY, Plant
 from fdi.validation import finite_number
@@ -48,8 +51,13 @@ class MomentumResidual(PhysicsResidual):
     kind = "momentum"
 
     def __init__(self, joints: Sequence[int], model: robots.Robot, *, dt: float, gain: float | Sequence[float],
-                 coulomb_velocity: float = COULOMB_VELOCITY, source: str | None = None) -> None:
+                 coulomb_velocity: float = COULOMB_VELOCITY, source: str | None = None,
+                 friction_band: FrictionBand | Mapping | None = None) -> None:
         super().__init__(joints, model, source=source)
+        band = FrictionBand.from_dict(friction_band) if isinstance(friction_band, Mapping) else friction_band
+        if band is not None and len(band.rest) != len(self.joints):
+            raise ValueError(f"friction_band: {len(band.rest)} levels for {len(self.joints)} monitored joints")
+        self.friction_band = band
         self.dt = finite_number("residual dt", dt, above=0.0, unit="s, the sample period")
         gains = [gain] * self.model.dof if isinstance(gain, (int, float)) else list(gain)
         if len(gains) != self.model.dof:
@@ -61,7 +69,13 @@ class MomentumResidual(PhysicsResidual):
         self.decay = torch.tensor([math.exp(-k * self.dt) for k in self.gain], dtype=DTYPE)
 
     def hparams(self) -> dict:
-        return {**self.physics_hparams(), "dt": self.dt, "gain": self.gain, "coulomb_velocity": self.coulomb_velocity}
+        return {**self.physics_hparams(), "dt": self.dt, "gain": self.gain, "coulomb_velocity": self.coulomb_velocity,
+                "friction_band": None if self.friction_band is None else self.friction_band.as_dict()}
+
+    def with_friction_band(self, band: FrictionBand | None) -> "MomentumResidual":
+        """The same observer with the friction band `band` applied to its output."""
+        return MomentumResidual(self.joints, self.model, dt=self.dt, gain=self.gain,
+                                coulomb_velocity=self.coulomb_velocity, source=self.source, friction_band=band)
 
     def friction(self, qd: torch.Tensor) -> torch.Tensor:
         """τ_f(q̇) of the nominal model as the simulated plant applies it (smoothed Coulomb)."""
@@ -90,7 +104,10 @@ class MomentumResidual(PhysicsResidual):
             drive = (p[..., i + 1, :] - p[..., i, :]) / self.dt - beta[..., i, :]
             r = torch.where(step.unsqueeze(-1), self.decay * r + (1 - self.decay) * drive, 0.0)
             out[..., i, :] = torch.where(step.unsqueeze(-1), r, math.nan)
-        return out[..., columns(self.joints)]
+        monitored = columns(self.joints)
+        if self.friction_band is None:
+            return out[..., monitored]
+        return self.friction_band.apply(out[..., monitored], pattern_speed(qd, monitored))
 
     def stream(self) -> "MomentumStream":
         return MomentumStream(self)
@@ -111,6 +128,7 @@ class MomentumStream(ResidualStream):
     def reset(self) -> None:
         self.r = np.zeros(self.observer.model.dof)
         self.last: tuple[np.ndarray, np.ndarray] | None = None  # p, β of the previous finite sample
+        self.speed = np.zeros(self.observer.n_joints)  # |q̇| of the monitored joints at the previous sample
         self.started = False
 
     def terms(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -123,6 +141,9 @@ class MomentumStream(ResidualStream):
         finite = all_finite(q) and all_finite(qd)
         p, beta = self.terms(q, qd, tau) if finite else (None, None)
         last, self.last = self.last, (p, beta) if finite and all_finite(tau) else None
+        band = self.observer.friction_band
+        if band is not None:
+            speed, self.speed = self.speed, np.abs(qd[self.joints])
         if not started:
             return None
         if last is None or not finite:
@@ -130,4 +151,6 @@ class MomentumStream(ResidualStream):
             return self.not_assessed
         decay = self.decay
         self.r = decay * self.r + (1 - decay) * ((p - last[0]) / self.dt - last[1])
-        return self.r[self.joints]
+        if band is None:
+            return self.r[self.joints]
+        return band.step(self.r[self.joints], np.minimum(speed, self.speed))

@@ -127,6 +127,12 @@ class Runs:
         effect = self.fault_effect.cpu()
         return (self.fault_class > 0) & ((effect > threshold) | effect.isnan())
 
+    def noise_relative_change(self) -> float:
+        """The smallest change of the motion a measurement can show: three times the largest
+        velocity noise σ of the runs' sensors (rad/s), or MOTION_CHANGE for noise-free runs."""
+        variances = (self.settings.get("noise") or {}).get("qd") or [0.0]
+        return max(3.0 * max(variances) ** 0.5, MOTION_CHANGE)
+
     def evident_labels(self, threshold: float = MOTION_CHANGE) -> torch.Tensor:
         """(B, T) labels from the first interval at whose end a faulty run's noise-free q̇ (any
         joint) differs from its fault-free twin's (the run of the same start, goal and delay without

@@ -104,11 +104,13 @@ def test_operation_metrics_hand_computed():
     assert m.auc is None
     assert (m.runs, m.false_alarm_runs, m.false_alarm_rate) == (8, 1, 1 / 8)
     assert (m.misisolated, m.misisolated_rate) == (1, 1 / 4)
+    assert (m.first_right, m.first_right_rate) == (2, 2 / 4)  # runs 2 and 5; run 3 first declared class 2
 
 
 def test_an_unknown_declaration_before_the_right_class_is_not_a_misisolation():
     m = operation_metrics(runs("00911", "00999"), runs("00111", "00111"), 0.01, n_catalogue=1)
     assert (m.missed_any, m.misisolated, m.isolation_accuracy) == (0, 0, [0.5])
+    assert m.first_right == 0  # but it is not a right first declaration either
     assert m.delay_median_samples == 1  # to the first correct declaration
 
 
