@@ -1,7 +1,7 @@
 """Wall time of the main job, `python scripts/train.py +robot=puma560 rbf=som`, from a cold cache,
 and where it goes, stage by stage.
 
-    PYTHONPATH=. python scripts/bench_main.py [--no-command] [override ...]
+    python scripts/bench_main.py [--no-command] [override ...]
 
 1. The command itself, in a fresh process with a fresh cache directory (`cache_dir`): its wall time
    is the figure of issue 12 (target ≤ 25 s on the 2-core machine) and its metrics are printed.

@@ -12,7 +12,7 @@ one thread) and, with --torch-path, the torch ops too, with each torch thread co
 (default 1); the pinocchio loop is single-threaded by nature. The pinocchio trajectories are
 checked against fdi's.
 
-    PYTHONPATH=. python scripts/bench_sim.py [--samples 50] [--batches 1 64 1024] [--threads 1 2]
+    python scripts/bench_sim.py [--samples 50] [--batches 1 64 1024] [--threads 1 2]
         [--pinocchio-runs 64] [--torch-path]
 """
 

@@ -3,7 +3,7 @@
 Prints the selected centres and the training/test sum-of-squared errors, and saves the four
 figures of training/test patterns with the receptive fields (the paper's Figures 4-7) as PNG.
 
-    PYTHONPATH=. python scripts/example1.py [--seed 0] [--out outputs/example1]
+    python scripts/example1.py [--seed 0] [--out outputs/example1]
 """
 
 from __future__ import annotations

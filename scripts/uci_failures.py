@@ -17,7 +17,7 @@ ridge centres beside k-nearest neighbours, an RBF-kernel SVM and logistic regres
   between two random patterns), scale from {0.25, 0.5, 1, 2} by the inner CV. Global ridge often
   drives λ to ~0 here (GCV's interpolation limit); its rank-deficiency warnings are silenced.
 
-    PYTHONPATH=. python scripts/uci_failures.py [--data DIR] [--features stats|raw]
+    python scripts/uci_failures.py [--data DIR] [--features stats|raw]
 """
 
 from __future__ import annotations

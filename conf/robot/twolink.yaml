@@ -110,7 +110,7 @@ nominal:                 # the robot model of the run: the URDF's, or identified
   split: mlp             #   (its recording: data.<split>.recording); saved as <run dir>/identified_model.json
   iterations: 200        #   L-BFGS iterations at most
   prior: 1.0e-6          #   ridge towards the URDF's parameters (holds what the data cannot determine)
-  parameters: null       # or an identified-model file (scripts/identify.py) to use as it is
+  parameters: null       # or an identified-model file (fdi identify) to use as it is
 
 fdi:                     # the detector (Terra & Tinós, section 4.1)
   joints: [0, 1]         # monitored joints: both

@@ -1,5 +1,5 @@
 """Recordings: joint samples from another simulator or a real arm, read from `.npz` or `.csv` files
-into runs of tensors (`read_recording`, used by `scripts/detect.py`), with errors naming the file,
+into runs of tensors (`read_recording`, used by `fdi detect`), with errors naming the file,
 field and shape; and a recording checked against a robot and cut into `Runs` (`recording_runs`),
 a data split of the app taken from a recording instead of the simulator (`fdi.sim.make_split`).
 

@@ -11,7 +11,7 @@ A multirun (`scripts/train.py -m ...`) runs each job into `<sweep dir>/<job num>
 A sweep run again into its directory with `resume=true` (`hydra.sweep.dir=<that directory>`) skips
 the jobs that finished there with the same overrides (`jobs.finished_metrics`) and runs the others
 into their directories again. `summarize(sweep_dir)` reads those files, so a summary can be rebuilt
-at any time after the fact (`scripts/summarize_sweep.py`); `SweepSummary.on_multirun_end` calls it
+at any time after the fact (`fdi summarize`); `SweepSummary.on_multirun_end` calls it
 when a sweep ends.
 
 - `objective`: the objective's terms and weights;

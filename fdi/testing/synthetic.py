@@ -1,5 +1,5 @@
 """A small self-consistent detector and recordings for it, without the simulator: for tests,
-benchmarks and examples of `Detector`, `Monitor` and `scripts/detect.py`.
+benchmarks and examples of `Detector`, `Monitor` and `fdi detect`.
 
 The "plant" is the detector's own residual MLP: for the monitored joints
 θ̇(t+Δt) = MLP(θ, θ̇, τ at t) + noise + (while fault k acts) an offset on joint (k−1) mod n, positive

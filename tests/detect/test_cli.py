@@ -1,6 +1,5 @@
-"""scripts/detect.py on small synthetic recordings (.npz and .csv), into tmp_path."""
+"""`fdi detect` on small synthetic recordings (.npz and .csv), into tmp_path."""
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -10,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fdi.cli import detect as detect_script
 from fdi.detect.metrics import run_metrics
 from fdi.sim.recording import read_recording
 from fdi.testing.synthetic import synthetic_detector, synthetic_recording
@@ -18,9 +18,6 @@ from tests.tolerances import assert_clear_of_threshold
 TWOLINK_JOINTS = ["shoulder", "elbow"]  # the bundled two-link arm's joint names
 
 ROOT = Path(__file__).resolve().parents[2]
-spec = importlib.util.spec_from_file_location("detect_script", ROOT / "scripts" / "detect.py")
-detect_script = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(detect_script)
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -49,15 +46,16 @@ def files(tmp_path_factory, detector):
             "npz": root / "rec.npz", "csv": write_csv(root / "rec.csv", rec, range(3), t)}
 
 
-def run(*args):
+def run(*args, cwd):
+    """`python -m fdi ARGS` in the directory `cwd`."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / "detect.py"), *map(str, args)], cwd=ROOT,
-                          env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "fdi", *map(str, args)], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=300)
 
 
-def test_npz_recording_end_to_end(files, detector):
+def test_npz_recording_end_to_end(files, detector, tmp_path):
     out = files["root"] / "npz"
-    done = run(files["detector"], files["npz"], "--out", out)
+    done = run("detect", files["detector"], files["npz"], "--out", out, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     rec = files["rec"]
     expected = detector.detect(rec["q"], rec["qd"], rec["tau"])  # batched; the script detects run by run

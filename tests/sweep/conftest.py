@@ -4,7 +4,6 @@ session, and the app run as a subprocess (the faithful way to test a multirun) o
 from __future__ import annotations
 
 import copy
-import importlib.util
 import os
 import subprocess
 import sys
@@ -57,16 +56,10 @@ def run_app(*args: str, cwd: Path, timeout: float = 600) -> subprocess.Completed
     return subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr)
 
 
-def load_train_script():
-    spec = importlib.util.spec_from_file_location("train_script", ROOT / "scripts" / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def run_in_process(run_dir: Path, *overrides: str):
-    """scripts/train.py's main as Hydra would call it for a single run into `run_dir`."""
+    """The app's main (fdi/cli/train.py) as Hydra would call it for a single run into `run_dir`."""
     from hydra.core.hydra_config import HydraConfig
+    from fdi.cli.train import main
     cfg = compose(*overrides, hydra=True)
     with open_dict(cfg):
         cfg.hydra.runtime.output_dir = str(run_dir)
@@ -75,6 +68,6 @@ def run_in_process(run_dir: Path, *overrides: str):
     with open_dict(task_cfg):
         del task_cfg["hydra"]
     try:
-        return load_train_script().main(task_cfg)
+        return main(task_cfg)
     finally:
         HydraConfig.instance().cfg = None

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 
@@ -12,7 +11,6 @@ import numpy as np
 import pytest
 
 from fdi import sweep
-from tests.sweep.conftest import ROOT
 
 PNG = b"\x89PNG\r\n\x1a\n"
 WEIGHTS = {"false_alarm_rate": 1.0, "missed_rate": 1.0, "delay_fraction": 0.1}
@@ -133,10 +131,8 @@ def test_failure_record_never_marks_a_finished_run(sweep_dir):
     assert not (sweep_dir / "0" / "error.json").exists()
 
 
-def test_the_script_rebuilds_a_summary_and_says_a_job_is_missing(sweep_dir, tmp_path, capsys):
-    spec = importlib.util.spec_from_file_location("summarize_sweep", ROOT / "scripts" / "summarize_sweep.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+def test_the_command_rebuilds_a_summary_and_says_a_job_is_missing(sweep_dir, tmp_path, capsys):
+    from fdi.cli import summarize as script
     assert script.main([str(sweep_dir)]) == 1
     assert "| 6 | 2 | 4 | unfinished |" in capsys.readouterr().out
     assert (sweep_dir / "summary.md").exists()

@@ -6,7 +6,7 @@
 #
 # Logs of each task: <sweep dir>/.submitit/<job id>/. The sweep's summary is written when every
 # task has ended; after a task is killed (time limit, node failure), rebuild it with
-# scripts/summarize_sweep.py <sweep dir>: the killed job shows up as "unfinished". Run the same
+# fdi summarize <sweep dir>: the killed job shows up as "unfinished". Run the same
 # command again with hydra.sweep.dir=<sweep dir> resume=true to run only the jobs that did not finish.
 defaults:
   - submitit_slurm

@@ -1,7 +1,7 @@
-"""Rebuild the summary of a sweep directory from its jobs' files, e.g. while it runs or after a
-SLURM task was killed (that job shows up as "unfinished"):
+"""`fdi summarize`: rebuild the summary of a sweep directory from its jobs' files, e.g. while it runs
+or after a SLURM task was killed (that job shows up as "unfinished").
 
-    PYTHONPATH=. python scripts/summarize_sweep.py outputs/multirun/<time> [more sweep dirs ...]
+    fdi summarize outputs/multirun/<time> [more sweep dirs ...]
 
 Writes summary.csv, summary_groups.csv, summary.md and summary_<key>.png into each sweep directory
 (see fdi/sweep/), prints the Markdown. Exit status 2 if a directory holds no job, 1 if a job
@@ -18,7 +18,7 @@ from fdi import sweep
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="fdi summarize", description=__doc__.split("\n\n")[0])
     parser.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep directories (hydra.sweep.dir)")
     args = parser.parse_args(argv)
     status = 0
@@ -37,7 +37,3 @@ def main(argv: list[str] | None = None) -> int:
         if any(job["status"] != "ok" for job in jobs):
             status = 1
     return status
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
-"""Identify a robot's nominal model from a fault-free recording; write the parameters (JSON).
+"""`fdi identify`: identify a robot's nominal model from a fault-free recording; write the parameters (JSON).
 
-    python scripts/identify.py RECORDING --robot twolink --dt 0.01 [--out identified.json]
+    fdi identify RECORDING --robot twolink --dt 0.01 [--out identified.json]
 
 RECORDING: a `.npz`, `.csv` or `fdi.sim.Runs` file (layouts: fdi/sim/recording.py); intervals with
 a non-zero label are left out. The robot: a bundled name or a URDF path (its parameter file beside
@@ -25,7 +25,7 @@ from fdi.sim.recording import check_recording
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="fdi identify", description=__doc__.split("\n")[0])
     parser.add_argument("recording", type=Path)
     parser.add_argument("--robot", required=True, help="bundled robot name or URDF path")
     parser.add_argument("--dt", type=float, required=True, help="sample period (s)")
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         fit = identify(robot, data, args.dt, substeps=args.substeps, coulomb_velocity=args.coulomb_velocity,
                        iterations=args.iterations, prior=args.prior)
     except (OSError, ValueError, TypeError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"fdi identify: error: {err}", file=sys.stderr)
         return 2
     save_parameters(out, fit, recording=str(args.recording), settings=vars(args) | {
         "recording": str(args.recording), "out": str(out)})
@@ -64,7 +64,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"note: nominal inertia of {fit.projected} was not physically consistent; started from the nearest")
     print(f"wrote {out}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

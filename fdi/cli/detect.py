@@ -1,6 +1,6 @@
-"""Run a saved detector on a recording: print the alarms, write a JSON report and a PNG figure.
+"""`fdi detect`: run a saved detector on a recording; print the alarms, write a JSON report and a PNG figure.
 
-    PYTHONPATH=. python scripts/detect.py DETECTOR.pt RECORDING.{npz,csv} [--out DIR] [--plot-run NAME]
+    fdi detect DETECTOR.pt RECORDING.{npz,csv} [--out DIR] [--plot-run NAME]
 
 Recording layouts (details in `fdi/sim/recording.py` and docs/detector.md):
 - .npz: arrays q, qd (T, dof) or (B, T, dof); tau with T or T−1 rows (held over the following
@@ -12,7 +12,7 @@ Recording layouts (details in `fdi/sim/recording.py` and docs/detector.md):
 labels: the fault class acting over the interval from that sample to the next (0 = none, k = the
 detector's fault k); the last sample's label is ignored.
 
-Outputs, in --out (default outputs/detect/<recording name>/), each written atomically and never
+Outputs, in --out (default outputs/detect/<recording name>/ in the working directory), each written atomically and never
 overwritten without --overwrite: report.json (detector, recording, per run: first alarm, fault,
 declarations, not-assessed samples; with labels the metrics of fdi.detect.metrics.run_metrics,
 not-assessed patterns counting as the previous decision) and scores.png (one run's RBFN outputs
@@ -37,7 +37,6 @@ from fdi.sim.recording import Recording, read_recording
 from fdi.files import write_atomic
 from fdi.plots import detection_figure, save_figures
 
-ROOT = Path(__file__).resolve().parents[1]
 REPORT, FIGURE = "report.json", "scores"
 
 
@@ -132,7 +131,7 @@ def summary(report: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="fdi detect", description=__doc__.split("\n\n")[0])
     parser.add_argument("detector", type=Path, help="detector.pt written by the training pipeline")
     parser.add_argument("recording", type=Path, help=".npz or .csv recording")
     parser.add_argument("--out", type=Path, help="output directory (default outputs/detect/<recording>)")
@@ -141,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"relative tolerance of the sample period check (default {DT_RTOL:g})")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing report and figure")
     args = parser.parse_args(argv)
-    out = args.out or ROOT / "outputs" / "detect" / args.recording.stem
+    out = args.out or Path("outputs", "detect", args.recording.stem)
     targets = [out / REPORT, out / f"{FIGURE}.png"]
     try:
         existing = [str(p) for p in targets if p.exists()]
@@ -174,7 +173,3 @@ def main(argv: list[str] | None = None) -> int:
     print(summary(report))
     print(f"wrote {out / REPORT} and {out / f'{FIGURE}.png'}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

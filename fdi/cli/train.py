@@ -1,0 +1,170 @@
+"""`fdi train`: train and evaluate the FDI detector of Terra & Tinós on a simulated arm (the Hydra app).
+
+    fdi train +robot=puma560 rbf=som
+    fdi train experiment=paper_twolink rbf=fs seed=3
+    fdi train -m +robot=twolink rbf.radius_scale=0.5,1,2 seed=1,2,3
+
+(`python scripts/train.py ...` runs the same app.) The configs are the repository's conf/, found
+from the package's location (fdi is installed editable from the repository).
+
+Writes config.json, metrics.json, detector.pt, figures/ and a TensorBoard log into the run
+directory (outputs/runs/<robot>_<method>/<time>/); metrics.json, written last, marks the run
+finished. A bad config or a directory that already holds a finished run gets a one-line message
+and exit code 2. A directory without metrics.json (the process was killed) is reused: what the
+unfinished run left there is removed first. Ctrl-C stops a run (or a sweep) at any stage with a
+one-line message and exit code 130, leaving no metrics.json.
+
+In a multirun (-m) every job runs into <sweep dir>/<job num>/ and returns the configured
+`objective` (what a sweeper minimises). A job that fails, for any reason, does not stop the others:
+it writes error.json into its directory and returns NaN (or re-raises, with `on_job_failure: raise`,
+which Optuna needs to record a failed trial). The sweep's summary marks it; see fdi/sweep/.
+A sweep that stopped (Ctrl-C, a killed or preempted job) is resumed by running it again into its
+directory, `hydra.sweep.dir=<sweep dir> resume=true`: the jobs that finished there with the same
+overrides return their objective from their metrics.json without running again.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+import signal
+import sys
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from fdi import sweep
+from fdi.errors import ConfigError
+
+sweep.register_resolvers()  # conf/hydra/default.yaml's sweep directory uses fdi.new_dir
+
+log = logging.getLogger("fdi.train")
+INTERRUPTED_STATUS = 130  # 128 + SIGINT, what a shell reports for a process stopped by Ctrl-C
+
+
+class Interrupted(BaseException):
+    """Ctrl-C (SIGINT) during a run, raised in its place of KeyboardInterrupt: Lightning answers a
+    KeyboardInterrupt with a shutdown message of its own and exit status 1, and passes this on."""
+
+
+@contextmanager
+def interrupts_raised() -> Iterator[None]:
+    """SIGINT raises Interrupted while inside (only the main thread can handle signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise Interrupted
+    previous = signal.signal(signal.SIGINT, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def job_config(cfg: DictConfig) -> dict:
+    """The composed config as plain data, with the settings that depend on the Hydra job filled in:
+    threads per job from the launcher, the TensorBoard directory (one tree per sweep)."""
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True)
+    except OmegaConfBaseException as err:  # e.g. an interpolation that does not resolve
+        raise ConfigError(str(err)) from None
+    hydra_cfg = HydraConfig.get()
+    plain["threads"] = sweep.job_threads(plain.get("threads"), hydra_cfg.launcher)
+    logger = plain.setdefault("logger", {})
+    logger["dir"] = logger.get("dir") or sweep.job_log_dir(hydra_cfg)
+    return plain
+
+
+CONF = Path(__file__).resolve().parents[2] / "conf"  # the repository's conf/, beside the fdi package
+
+
+def check_group_choices(args: Sequence[str]) -> None:
+    """Exit 2 with the choices for a config group option that does not exist (`residual=kalman`):
+    Hydra's own message for it is a traceback-like error with exit code 1."""
+    for arg in args:
+        match = re.fullmatch(r"[+~]{0,2}([A-Za-z_]+)=([\w,.-]+)", arg)
+        if not match or not (CONF / match[1]).is_dir():
+            continue
+        choices = sorted(path.stem for path in (CONF / match[1]).glob("*.yaml"))
+        for choice in match[2].split(","):
+            if choice not in choices and choice != "null":
+                print(f"fdi train: {match[1]}={choice}: no such option; choose from {', '.join(choices)}",
+                      file=sys.stderr)
+                sys.exit(2)
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF), config_name="train")
+def main(cfg: DictConfig) -> float:
+    from fdi import pipeline, progress  # after Hydra has parsed the command line: --help stays fast
+    # lightning gives its package logger a console handler of its own; Hydra's root handlers already
+    # print its messages and file them in the run's train.log: without this each line shows twice
+    logging.getLogger("lightning").handlers.clear()
+    progress.quiet_third_party()
+    progress.log_warnings()
+
+    hydra_cfg = HydraConfig.get()
+    run_dir = hydra_cfg.runtime.output_dir
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    try:
+        with interrupts_raised():
+            pipeline.check_robot(cfg)  # before job_config resolves interpolations that need the robot
+            plain = job_config(cfg)
+            sweep.check_failure_mode(plain.get("on_job_failure"))
+            weights = sweep.check_objective(plain.get("objective"))
+            finished = sweep.finished_metrics(run_dir, hydra_cfg.overrides.task) if multirun and plain.get(
+                sweep.RESUME_KEY) else None
+            if finished is not None:
+                log.info("job %s finished before with these overrides: skipped (resume), results in %s",
+                         hydra_cfg.job.num, run_dir)
+                return sweep.objective(finished, weights)
+            metrics = pipeline.run(plain, run_dir)
+    except Interrupted:
+        again = (f"resume with hydra.sweep.dir={hydra_cfg.sweep.dir} {sweep.RESUME_KEY}=true" if multirun
+                 else "run again into it to start over")
+        log.error("interrupted (Ctrl-C): %s holds no finished run; %s", run_dir, again)
+        sys.exit(INTERRUPTED_STATUS)
+    except Exception as err:
+        clear = isinstance(err, (ConfigError, pipeline.RunExistsError))
+        if not multirun:
+            if not clear:
+                raise
+            log.error("%s", err)
+            sys.exit(2)
+        if clear:
+            log.error("%s", err)
+        else:
+            log.exception("job failed")  # the traceback goes to the job's log
+        sweep.record_failure(run_dir, err, hydra_cfg.overrides.task)
+        if cfg.get("on_job_failure") == "raise":
+            raise
+        return math.nan
+    for m in (m for m in metrics.values() if isinstance(m, dict) and "split" in m):  # the evaluated splits
+        log.info("%s: false alarms in %d/%d runs, missed %s/%d, misisolated %s, delay median %s samples, faults "
+                 "outside the catalogue detected %s/%d", m["split"], m["false_alarm_runs"], m["runs"], m["missed_any"],
+                 m["catalogue_runs"], m["misisolated"], m["delay_median_samples"], m["unknown_detected"],
+                 m["unknown_runs"])
+    log.info("false alarms %d/%d, missed %d, misisolated %d, mean delay %s samples; results in %s",
+             metrics["false_alarms"], metrics["test_runs"], metrics["missed"], metrics["misisolated"],
+             metrics["mean_delay_samples"], run_dir)
+    return sweep.objective(metrics, weights)
+
+
+def run(argv: Sequence[str]) -> None:
+    """The app on the command line `argv` (Hydra overrides and flags): Hydra reads it from sys.argv."""
+    if not (CONF / "train.yaml").is_file():
+        print(f"fdi train: no configs at {CONF}; install fdi editable from its repository (pip install -e .)",
+              file=sys.stderr)
+        sys.exit(2)
+    check_group_choices(argv)
+    sys.argv[1:] = list(argv)
+    main()
