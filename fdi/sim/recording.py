@@ -28,6 +28,7 @@ import csv
 import math
 import os
 import warnings
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,8 +122,8 @@ def _read_npz(path: Path) -> Recording:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
-    except (ValueError, OSError) as err:
-        raise ValueError(f"{path}: cannot read as .npz ({err})") from err
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:  # an empty or truncated file: EOF, BadZip
+        raise ValueError(f"{path}: cannot read as .npz ({type(err).__name__}: {err})") from None
     missing = [name for name in ("q", "qd", "tau") if name not in arrays]
     if missing:
         raise ValueError(f"{path}: missing array(s) {missing}; a recording holds q, qd, tau "

@@ -126,9 +126,14 @@ def test_bad_inputs_exit_2_with_a_message(files, tmp_path, capsys):
     cases["dof.npz"] = "q: 2 joints"
     (tmp_path / "rec.txt").write_text("1,2,3\n")
     cases["rec.txt"] = "unknown recording format '.txt'"
+    (tmp_path / "empty.npz").write_bytes(b"")
+    cases["empty.npz"] = "empty.npz: cannot read as .npz (EOFError"
+    (tmp_path / "corrupt.npz").write_bytes(b"PK\x03\x04" + bytes(range(60)))
+    cases["corrupt.npz"] = "corrupt.npz: cannot read as .npz (BadZipFile"
     for name, message in cases.items():
         assert detect_script.main([str(files["detector"]), str(tmp_path / name), "--out", str(tmp_path / "o")]) == 2
-        assert message in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
     (tmp_path / "junk.pt").write_bytes(b"junk")
     assert detect_script.main([str(tmp_path / "junk.pt"), str(files["npz"]), "--out", str(tmp_path / "o")]) == 2
     assert "cannot read as a detector file" in capsys.readouterr().err
