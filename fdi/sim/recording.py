@@ -1,5 +1,5 @@
-"""Recordings: joint samples from another simulator or a real arm, read from `.npz` or `.csv` files
-into runs of tensors (`read_recording`, used by `fdi detect`), with errors naming the file,
+"""Recordings: joint samples from another simulator or a real arm, read from `.npz`, `.csv` files or
+ROS bags into runs of tensors (`read_recording`, used by `fdi detect`), with errors naming the file,
 field and shape; and a recording checked against a robot and cut into `Runs` (`recording_runs`),
 a data split of the app taken from a recording instead of the simulator (`fdi.sim.make_split`).
 
@@ -14,6 +14,10 @@ Layouts (T samples of a dof-joint arm; B runs):
     joint names (then checked against the detector's; the `q_` columns give the joint order);
     optional `t` (s), `label`, and `run` (a run id; a run's rows must be contiguous, runs may
     differ in length). Column order is free.
+ROS bag — a rosbag2 (directory, `.db3` or `.mcap`) or ROS 1 `.bag` with `sensor_msgs/JointState`
+    messages on a topic (default /joint_states): one run, resampled onto the grid of the given dt,
+    joints matched by the given names; optional labels from a topic of std_msgs integers. The
+    rules are in `fdi.sim.bag`.
 
 labels: the fault class acting over the interval from a sample to the next, 0 = none, k = the
 detector's fault k (its `faults[k−1]`); the last sample has no interval and its label is ignored.
@@ -37,6 +41,7 @@ import numpy as np
 import torch
 
 from fdi.robots import Robot
+from fdi.sim.bag import JOINT_STATES, is_bag, read_joint_states
 from fdi.sim.faults import Fault
 from fdi.sim.runs import FORMAT, Runs
 from fdi.validation import DT_RTOL, check_finite, check_joint_names, check_sample_period, check_sample_times
@@ -64,11 +69,25 @@ class Recording:
     joint_names: list[str] | None
     dt: float | None
     fault_names: list[str] | None = None  # names of label classes 1.., when the file gives them
+    start_ns: int | None = None  # a bag's first sample time (ns since the epoch), where its times count from
 
 
-def read_recording(path: str | os.PathLike) -> Recording:
-    """Read a `.npz` or `.csv` recording (layouts in the module docstring)."""
+def read_recording(path: str | os.PathLike, *, dt: float | None = None, joint_names: Sequence[str] | None = None,
+                   topic: str | None = None, labels: str | None = None, against: str = "the detector's") -> Recording:
+    """Read a `.npz`, `.csv` or ROS bag recording (layouts in the module docstring). A bag needs
+    the sample period `dt` and the `joint_names` to resample and match its messages (`against`
+    names whose they are); `topic` (default /joint_states) and `labels` (a topic) are bag options."""
     path = Path(path)
+    if is_bag(path):
+        if dt is None or joint_names is None:
+            raise ValueError(f"{path}: a ROS bag's joints are matched by name and its messages resampled onto "
+                             f"{against} sample grid: {against} joint names and dt are needed "
+                             f"(given: joint names {joint_names}, dt {dt})")
+        bag = read_joint_states(path, joint_names, dt, topic=topic or JOINT_STATES, labels=labels, against=against)
+        return Recording(str(path), bag["storage"], [Run("0", bag["q"], bag["qd"], bag["tau"], None, bag["labels"])],
+                         list(joint_names), dt, start_ns=bag["start_ns"])
+    if topic is not None or labels is not None:
+        raise ValueError(f"{path}: a topic or labels topic applies to ROS bags only (a directory, .bag, .db3 or .mcap)")
     if not path.is_file():
         raise FileNotFoundError(f"recording not found: {path}")
     suffix = path.suffix.lower()
@@ -78,8 +97,8 @@ def read_recording(path: str | os.PathLike) -> Recording:
         return _read_npz(path)
     if suffix == ".csv":
         return _read_csv(path)
-    raise ValueError(f"{path}: unknown recording format {suffix!r}; expected .npz or .csv "
-                     "(or an fdi.sim.Runs .npz/.pt file)")
+    raise ValueError(f"{path}: unknown recording format {suffix!r}; expected .npz, .csv, an fdi.sim.Runs "
+                     ".npz/.pt file or a ROS bag (a rosbag2 directory, .db3, .mcap; a ROS 1 .bag)")
 
 
 def _is_runs_file(path: Path) -> bool:

@@ -23,8 +23,9 @@ Every split draws from its own generator, seeded from (seed, split name): the sa
 give bit-identical data, and splits do not share trajectories (a validation split named e.g.
 `scenario_val` is independent of `scenario_test`, and of every split at another seed).
 
-A split with a `recording` (a `.npz`, `.csv` or `fdi.sim.Runs` file, see `fdi.sim.recording`) is
-read from it instead: its runs cut into windows of `samples` intervals (all of a run's length when
+A split with a `recording` (a `.npz`, `.csv` or `fdi.sim.Runs` file or a ROS bag, see
+`fdi.sim.recording`; a bag's `topic` [/joint_states] and `labels` topic are split options) is read
+from it instead: its runs cut into windows of `samples` intervals (all of a run's length when
 absent), checked against the robot (joints, names, sample period), labelled per interval when the
 split's conditions include faults; the simulation fields are then ignored.
 
@@ -49,6 +50,7 @@ Config schema (defaults in brackets; angles in rad, times in s):
     data: {<split>: {trajectories, samples, conditions [none], motion [random] | named,
         window [0], onset [0], stop [null], noise [the robot's], dither [0]: torque excitation std
         (N·m, a number or one per joint; see `simulate`), recording [null]: a file to read instead,
+        topic [/joint_states], labels [null]: a recorded bag's JointState and label topics,
         plant [none], controller [the robot's],
         joint_stops [false]: joints stop at their limits (a free-swinging link falls onto its stop)}}
       conditions: "none", a class name of the catalogue, or a fault outside it as a mapping such as
@@ -95,7 +97,7 @@ IDENTIFIED_FILE = "identified_model.json"  # the identified nominal model, besid
 ROBOT_FIELDS = {"name", "urdf", "fixed_joints", "armature", "friction", "dt", "substeps", "coulomb_velocity",
                 "reference", "controller", "noise", "faults", "data", "fdi", "nominal"}
 SPLIT_FIELDS = {"trajectories", "samples", "conditions", "motion", "window", "onset", "stop", "noise", "dither",
-                "recording", "plant", "controller", "joint_stops"}
+                "recording", "topic", "labels", "plant", "controller", "joint_stops"}
 NOMINAL_FIELDS = {"identify", "split", "iterations", "prior", "parameters"}
 MOTION_FIELDS = {"segments", "duration", "hold", "profile", "ramp", "margin", "max_displacement", "min_displacement"}
 CONTROLLER_FIELDS = {"type", "kp", "kd", "ki", "torque_limits", "nominal"}
@@ -218,7 +220,10 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     if spec.get("recording") is not None:
         samples = None if spec.get("samples") is None else _int(f"{where}.samples", spec["samples"], 1)
         try:
-            return recording_runs(read_recording(_path(spec["recording"])), robot, cfg["dt"], faults,
+            recording = read_recording(_path(spec["recording"]), dt=cfg["dt"], joint_names=robot.joint_names,
+                                       topic=spec.get("topic"), labels=spec.get("labels"),
+                                       against=f"robot {robot.name!r}'s")
+            return recording_runs(recording, robot, cfg["dt"], faults,
                                   [0 if t is None else names.index(t.name) for t in templates], samples)
         except (OSError, ValueError) as err:
             raise ConfigError(f"{where}.recording: {err}") from None
@@ -428,8 +433,16 @@ def _settled(spec: dict) -> dict:
 
 
 def _sha256(path) -> str:
+    """Of a file's bytes; of a directory's (a rosbag2's) relative file names and bytes, in name order."""
+    root = _path(path)
     try:
-        return hashlib.sha256(_path(path).read_bytes()).hexdigest()
+        if not root.is_dir():
+            return hashlib.sha256(root.read_bytes()).hexdigest()
+        digest = hashlib.sha256()
+        for file in sorted(f for f in root.rglob("*") if f.is_file()):
+            digest.update(f"{file.relative_to(root).as_posix()}\0".encode())
+            digest.update(hashlib.sha256(file.read_bytes()).digest())
+        return digest.hexdigest()
     except OSError as err:
         raise ConfigError(f"cannot read {path}: {err}") from None
 

@@ -112,3 +112,36 @@ def test_the_mlp_needs_two_patterns(config, simulated, tmp_path):
     runs = recorded(config, "mlp", write_npz(tmp_path / "tiny.npz", mlp[:1]), samples=1)[:1]
     with pytest.raises(ValueError, match=r"recorded: 1 pattern\(s\); the MLP needs at least 2"):
         mlp_patterns(runs, [0, 1], name="recorded")
+
+
+def write_joint_state_bag(path, runs, b, storage="mcap"):
+    """Run `b` of `runs` as a bag: JointStates on /joint_states stamped every dt (the torque after the
+    last sample repeats the last), and its labels on /fdi/label where they change."""
+    from fdi.testing.bags import joint_states, labels, write_bag
+    stamps = 1_700_000_000_000_000_000 + np.arange(runs.q.shape[1]) * round(runs.dt * 1e9)
+    tau = torch.cat([runs.tau[b], runs.tau[b, -1:]])
+    changes = [0] + [i for i in range(1, runs.labels.shape[1]) if runs.labels[b, i] != runs.labels[b, i - 1]]
+    return write_bag(path, storage, joint_states(storage, stamps, runs.joint_names, runs.q[b].numpy(),
+                                                 runs.qd[b].numpy(), tau.numpy())
+                     + labels(storage, stamps[changes], runs.labels[b, changes].tolist()))
+
+
+def test_a_bag_gives_the_run_written(config, simulated, tmp_path):
+    from fdi.sim.splits import data_identity
+    faulty = simulated[1]
+    b = int(faulty.fault_class.nonzero()[0, 0])  # a run with a fault: its labels come from the label topic
+    bag = write_joint_state_bag(tmp_path / "faulty", faulty, b)
+    got = recorded(config, "rbf_train", bag, labels="/fdi/label")
+    for name in ("q", "qd", "tau", "labels"):
+        assert torch.equal(getattr(got, name)[0], getattr(faulty, name)[b]), name
+    assert got.fault_class.tolist() == [int(faulty.fault_class[b])] and got.onset.tolist() == [int(faulty.onset[b])]
+    with pytest.raises(ConfigError, match=r"data.rbf_train.recording: .*so every run needs labels"):
+        recorded(config, "rbf_train", bag)
+    with pytest.raises(ConfigError, match=r"data.mlp.recording: .*faulty /joint_states: sample period 0.01 s does "
+                                          r"not match robot 'twolink''s 0.02 s"):
+        recorded({**config, "dt": 0.02}, "mlp", bag)
+    cfg = {**config, "data": {**config["data"], "rbf_train": {**config["data"]["rbf_train"], "recording": str(bag)}}}
+    first = data_identity(cfg, "rbf_train")["sha256"]
+    write_joint_state_bag(tmp_path / "other", faulty, b, storage="sqlite3")
+    cfg["data"]["rbf_train"]["recording"] = str(tmp_path / "other")
+    assert len(first) == 64 and data_identity(cfg, "rbf_train")["sha256"] != first
