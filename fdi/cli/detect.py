@@ -1,6 +1,7 @@
 """`fdi detect`: run a saved detector on a recording; print the alarms, write a JSON report and a PNG figure.
 
-    fdi detect DETECTOR.pt RECORDING.{npz,csv} [--out DIR] [--plot-run NAME]
+    fdi detect DETECTOR.pt RECORDING [--out DIR] [--plot-run NAME]
+    fdi detect DETECTOR.pt run_bag/ [--topic /joint_states] [--labels TOPIC] [--bag-out PATH]
 
 Recording layouts (details in `fdi/sim/recording.py` and docs/detector.md):
 - .npz: arrays q, qd (T, dof) or (B, T, dof); tau with T or T−1 rows (held over the following
@@ -9,16 +10,20 @@ Recording layouts (details in `fdi/sim/recording.py` and docs/detector.md):
 - .csv: a header, one row per sample: q_<j>, qd_<j>, tau_<j> for each joint (j = 1..dof, or the
   joint names), optional t, label, run (contiguous rows per run; runs may differ in length).
 - an fdi.sim.Runs file (.npz or .pt, `Runs.save`): its runs, labels, dt, joint and fault names.
+- a ROS bag (rosbag2 directory, .db3 or .mcap; ROS 1 .bag): sensor_msgs/JointState on --topic, one
+  run, joints matched by name to the detector's, resampled onto its dt (rules in fdi/sim/bag.py;
+  gaps give not-assessed samples); --labels: a topic of std_msgs integers.
 labels: the fault class acting over the interval from that sample to the next (0 = none, k = the
 detector's fault k); the last sample's label is ignored.
 
-Outputs, in --out (default outputs/detect/<recording name>/ in the working directory), each written atomically and never
-overwritten without --overwrite: report.json (detector, recording, per run: first alarm, fault,
+Outputs, in --out (default outputs/detect/<recording name>/ in the working directory), each written
+atomically and never overwritten without --overwrite: report.json (detector, recording, per run: first alarm, fault,
 declarations, not-assessed samples; with labels the metrics of fdi.detect.metrics.run_metrics,
 not-assessed patterns counting as the previous decision) and scores.png (one run's RBFN outputs
-and alarms). Samples are numbered from 0; a declaration's start is the sample whose arrival
-raised it. Exit status 2 with a message on bad input (the detector, the recording, a sample period
-or joint order that does not match).
+and alarms). --bag-out PATH (a bag input only): a rosbag2 (MCAP) of the input's topics and one
+diagnostic_msgs/DiagnosticArray per sample on /fdi/diagnostics (fdi/detect/diagnostics.py). Samples are numbered from 0; a declaration's start is the sample whose arrival
+raised it. Exit status 2 with one line on bad input (the detector, the recording, a sample period
+or joint order that does not match), and nothing written.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from pathlib import Path
 import torch
 
 from fdi.detect.detector import DT_RTOL, Detection, Detector
+from fdi.detect.diagnostics import write_diagnostics_bag
 from fdi.detect.metrics import run_metrics
 from fdi.sim.recording import Recording, read_recording
 from fdi.files import write_atomic
@@ -101,7 +107,7 @@ def analyse(detector: Detector, recording: Recording, dt_rtol: float) -> tuple[d
                      "unknown_threshold": detector.unknown_threshold, "residual_gate": detector.residual_gate,
                      "alarm_names": detector.alarm_names},
         "recording": {"path": recording.source, "format": recording.format, "runs": len(recording.runs),
-                      "joint_names": recording.joint_names},
+                      "joint_names": recording.joint_names, "start_ns": recording.start_ns},
         "runs": [run_report(run.name, d, run.t, detector.dt) for run, d in zip(recording.runs, detections)],
         "metrics": metrics,
     }
@@ -133,21 +139,28 @@ def summary(report: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fdi detect", description=__doc__.split("\n\n")[0])
     parser.add_argument("detector", type=Path, help="detector.pt written by the training pipeline")
-    parser.add_argument("recording", type=Path, help=".npz or .csv recording")
+    parser.add_argument("recording", type=Path, help=".npz, .csv, fdi.sim.Runs file or ROS bag")
+    parser.add_argument("--topic", help="a bag's sensor_msgs/JointState topic (default /joint_states)")
+    parser.add_argument("--labels", metavar="TOPIC", help="a bag's topic of fault labels (std_msgs integers)")
+    parser.add_argument("--bag-out", type=Path, metavar="PATH",
+                        help="write the input bag's topics and the diagnostics per sample as a rosbag2 (MCAP)")
     parser.add_argument("--out", type=Path, help="output directory (default outputs/detect/<recording>)")
     parser.add_argument("--plot-run", help="name of the run to plot (default: the first)")
     parser.add_argument("--dt-rtol", type=float, default=DT_RTOL,
                         help=f"relative tolerance of the sample period check (default {DT_RTOL:g})")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing report and figure")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing report, figure and --bag-out")
     args = parser.parse_args(argv)
     out = args.out or Path("outputs", "detect", args.recording.stem)
-    targets = [out / REPORT, out / f"{FIGURE}.png"]
+    targets = [out / REPORT, out / f"{FIGURE}.png", *([args.bag_out] if args.bag_out else [])]
     try:
         existing = [str(p) for p in targets if p.exists()]
         if existing and not args.overwrite:
             raise ValueError(f"{', '.join(existing)} already exist(s); choose another --out or pass --overwrite")
         detector = Detector.load(args.detector)
-        recording = read_recording(args.recording)
+        recording = read_recording(args.recording, dt=detector.dt, joint_names=detector.joint_names,
+                                   topic=args.topic, labels=args.labels)
+        if args.bag_out is not None and recording.start_ns is None:
+            raise ValueError(f"--bag-out: {args.recording} is not a ROS bag; the diagnostics bag copies a bag's topics")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             report, detections = analyse(detector, recording, args.dt_rtol)
@@ -158,18 +171,25 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--plot-run {args.plot_run!r}: no such run; runs are {names[:20]}")
         plot = 0 if args.plot_run is None else names.index(args.plot_run)
     except (ValueError, FileNotFoundError) as err:
-        print(f"detect: error: {err}", file=sys.stderr)
+        print(f"fdi detect: error: {err}", file=sys.stderr)
         return 2
     for message in report["warnings"]:
-        print(f"detect: warning: {message}", file=sys.stderr)
+        print(f"fdi detect: warning: {message}", file=sys.stderr)
     run = recording.runs[plot]
     figure = detection_figure(detections[plot].scores, detections[plot].alarms, detector.faults,
                               detector.threshold, dt=detector.dt, labels=run.labels,
                               title=f"{args.recording.name}, run {run.name}")
     report["figure"] = {"path": f"{FIGURE}.png", "run": run.name}
     text = json.dumps(report, indent=2) + "\n"
+    if args.bag_out is not None:  # first: a bag that cannot be written leaves no report either
+        try:
+            write_diagnostics_bag(args.bag_out, args.recording, detections[0], recording.start_ns, detector.dt,
+                                  detector.robot, overwrite=args.overwrite)
+        except OSError as err:
+            print(f"fdi detect: error: --bag-out {args.bag_out}: {err}", file=sys.stderr)
+            return 2
     save_figures({FIGURE: figure}, out)
     write_atomic(out / REPORT, text.encode())
     print(summary(report))
-    print(f"wrote {out / REPORT} and {out / f'{FIGURE}.png'}")
+    print(f"wrote {', '.join(str(p) for p in targets)}")
     return 0
