@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fdi.cli import COMMANDS, main
@@ -65,3 +66,25 @@ def test_export_writes_a_program_and_refuses_to_overwrite(tmp_path, capsys):
     assert "monitor.pt exists" in capsys.readouterr().err and (tmp_path / "monitor.pt").read_bytes() == before
     assert main(["export", str(tmp_path / "none.pt"), str(tmp_path / "m2.pt")]) == 2
     assert "detector file not found" in capsys.readouterr().err and not (tmp_path / "m2.pt").exists()
+
+
+def test_identify_reads_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
+    import json
+    import warnings
+    from fdi import robots, sim
+    from fdi.testing.bags import joint_states, write_bag
+    arm = robots.load("twolink")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the quintic saturates the torque: irrelevant to the fit's input
+        runs = sim.simulate(arm, sim.Quintic(start=arm.poses["start"][None], goal=arm.poses["end"][None],
+                                             duration=0.3), samples=30, dt=0.01)
+    stamps = 1_700_000_000_000_000_000 + np.arange(31) * 10_000_000
+    tau = runs.tau[0].tolist() + [runs.tau[0, -1].tolist()]  # a sample's effort; the last repeats
+    bag = write_bag(tmp_path / "free", "mcap", joint_states("mcap", stamps, arm.joint_names, runs.q[0].numpy(),
+                                                            runs.qd[0].numpy(), tau))
+    out = tmp_path / "identified.json"
+    args = ["identify", str(bag), "--robot", "twolink", "--dt", "0.01", "--iterations", "2", "--out", str(out)]
+    assert main(args) == 0
+    assert "30 fault-free intervals" in capsys.readouterr().out
+    assert json.loads(out.read_text())["recording"] == str(bag)
+    assert main(args) == 2 and capsys.readouterr().err == f"fdi identify: error: {out} exists; use --overwrite or another --out\n"

@@ -2,8 +2,8 @@
 
     fdi identify RECORDING --robot twolink --dt 0.01 [--out identified.json]
 
-RECORDING: a `.npz`, `.csv` or `fdi.sim.Runs` file (layouts: fdi/sim/recording.py); intervals with
-a non-zero label are left out. The robot: a bundled name or a URDF path (its parameter file beside
+RECORDING: a `.npz`, `.csv`, `fdi.sim.Runs` file or ROS bag (layouts: fdi/sim/recording.py; a bag's
+JointState topic is --topic, resampled onto --dt); intervals with a non-zero label are left out. The robot: a bundled name or a URDF path (its parameter file beside
 it), the starting point and the structure of the fit. The output (written atomically, refused if it
 exists unless --overwrite) is what a robot config's `nominal.parameters` reads; the one-step
 velocity and torque errors before and after are printed and stored in it (docs/identification.md).
@@ -29,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("recording", type=Path)
     parser.add_argument("--robot", required=True, help="bundled robot name or URDF path")
     parser.add_argument("--dt", type=float, required=True, help="sample period (s)")
+    parser.add_argument("--topic", help="a bag's sensor_msgs/JointState topic (default /joint_states)")
     parser.add_argument("--out", type=Path, help="output file (default: <recording>.identified.json)")
     parser.add_argument("--substeps", type=int, help="RK4 steps per sample interval (default ceil(dt / 2.5 ms))")
     parser.add_argument("--coulomb-velocity", type=float, default=COULOMB_VELOCITY,
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         if out.exists() and not args.overwrite:
             raise FileExistsError(f"{out} exists; use --overwrite or another --out")
         robot = robots.load(args.robot)
-        recording = read_recording(args.recording)
+        recording = read_recording(args.recording, dt=args.dt, joint_names=robot.joint_names, topic=args.topic,
+                                   against=f"robot {robot.name!r}'s")
         check_recording(recording, robot, args.dt)
         runs = recording.runs
         data = Transitions.of_runs([r.q for r in runs], [r.qd for r in runs], [r.tau for r in runs],
