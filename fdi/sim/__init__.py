@@ -11,7 +11,7 @@
 - `Quintic`, `Segments`, `random_motions`, `random_waypoints`: reference motions; `ComputedTorque`,
   `PID`, `PerRun`, `nominal_model`: the controllers; `Mismatch`: per-run payload and friction of the plant.
 - `make_split`: the data sets of a robot's config (conf/robot/*.yaml), simulated or read from
-  recordings (`read_recording`, `recording_runs`); `identify`: the nominal model fitted to recordings,
+  recordings (`read_recording`, `recording_runs`; ROS bags through `fdi.sim.bag`); `identify`: the nominal model fitted to recordings,
   `identify_nominal` / `nominal_robot`: that step of the app and the run's model.
 """
 
