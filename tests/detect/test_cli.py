@@ -140,6 +140,15 @@ def test_bad_inputs_exit_2_with_a_message(files, tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_an_empty_npz_is_one_line_and_exit_2_from_the_command(files, tmp_path):
+    (tmp_path / "empty.npz").write_bytes(b"")
+    done = run("detect", files["detector"], tmp_path / "empty.npz", "--out", tmp_path / "o", cwd=tmp_path)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.splitlines() == [f"fdi detect: error: {tmp_path / 'empty.npz'}: cannot read as .npz "
+                                        "(EOFError: No data left in file)"]
+    assert not (tmp_path / "o").exists()
+
+
 def test_named_joint_columns_are_checked_against_the_detector(tmp_path, capsys):
     d = synthetic_detector(dof=2, joints=(0, 1), n_faults=1, n_centers=10, robot="twolink", seed=1,
                            joint_names=TWOLINK_JOINTS)
