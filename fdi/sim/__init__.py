@@ -12,7 +12,7 @@
   `PID`, `PerRun`, `nominal_model`: the controllers; `Mismatch`: per-run payload and friction of the plant;
   `StickSlip`: the plant's friction with stiction (breakaway level, Stribeck curve).
 - `make_split`: the data sets of a robot's config (conf/robot/*.yaml), simulated or read from
-  recordings (`read_recording`, `recording_runs`); `identify`: the nominal model fitted to recordings,
+  recordings (`read_recording`, `recording_runs`; ROS bags through `fdi.sim.bag`); `identify`: the nominal model fitted to recordings,
   `identify_nominal` / `nominal_robot`: that step of the app and the run's model.
 """
 
