@@ -76,7 +76,12 @@ data:                    # the paper's data sets; runs are condition-major
     motion: &puma_motion {segments: 2, duration: [0.6, 0.9], hold: [0.1, 0.5], max_displacement: 1.0,
                           min_displacement: 0.2}
     noise: &puma_noise {q: 1.0e-6, qd: 1.0e-4}
-    plant: &puma_plant {payload: [0.8, 1.2], friction_scale: [0.7, 1.3]}
+    plant: &puma_plant     # the arm differs from the model in payload, friction levels and friction law
+      payload: [0.8, 1.2]
+      friction_scale: [0.7, 1.3]
+      friction_law: [sign, stick_slip]   # one per trajectory; the model keeps the tanh law
+      static_friction: [1.0, 1.6]        # breakaway / Coulomb, per joint (docs/simulation.md)
+      stribeck_velocity: [0.005, 0.03]   # rad/s
     onset: [0, 270]
     joint_stops: true       # a free-swinging link falls onto its joint stop
     conditions: &puma_conditions

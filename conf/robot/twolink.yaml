@@ -76,7 +76,13 @@ data:                    # the paper's data sets; runs are condition-major
     motion: &twolink_motion {segments: 2, duration: [0.6, 1.0], hold: [0.1, 0.4], max_displacement: 1.2,
                              min_displacement: 0.3}
     noise: &twolink_noise {q: 1.0e-6, qd: 1.0e-4}
-    plant: &twolink_plant {payload: [0.8, 1.2], friction_scale: [0.7, 1.3]}
+    plant: &twolink_plant  # the arm differs from the model in payload and friction, which the model lacks
+      payload: [0.8, 1.2]
+      coulomb: [1.0, 0.5]                # N·m at the joints (the model has viscous friction only)
+      friction_scale: [0.7, 1.3]
+      friction_law: [sign, stick_slip]   # one per trajectory
+      static_friction: [1.0, 1.6]
+      stribeck_velocity: [0.005, 0.03]
     onset: [0, 270]
     joint_stops: true       # a free-swinging link falls onto its joint stop
     conditions: &twolink_conditions

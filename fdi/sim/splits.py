@@ -65,7 +65,8 @@ Config schema (defaults in brackets; angles in rad, times in s):
         ramp [0.25] (trapezoid's acceleration fraction), margin, max_displacement,
         min_displacement [the reference's]}; a number instead of [lo, hi] is fixed
       plant: {payload: [lo, hi] scale of body payload_link's mass and inertia, payload_link [last],
-        friction_scale: [lo, hi] per joint, friction_law: a law or a list of laws (one drawn per
+        friction_scale: [lo, hi] per joint, coulomb: Coulomb levels (N·m, a number or one per joint)
+        in place of the robot's, which its model does not know, friction_law: a law or a list of laws (one drawn per
         trajectory; the robot's by default), static_friction: [lo, hi] breakaway ratio per joint of
         the stick_slip law, stribeck_velocity: [lo, hi] rad/s per joint}, drawn uniformly per trajectory
       controller: {type, kp, kd, ki, torque_limits, nominal} (missing torque_limits and nominal
@@ -272,6 +273,8 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     mismatch = _mismatch(f"{where}.plant", spec["plant"], robot, count, generator, reps) if "plant" in spec else None
     coulomb_velocity, stick_slip = _friction_law(f"{where}.plant", cfg, spec.get("plant", {}), robot, count,
                                                  generator, reps)
+    true_arm = _with_coulomb(f"{where}.plant.coulomb", robot, spec["plant"]["coulomb"]) if (
+        "coulomb" in spec.get("plant", {})) else robot
     robot_controller = cfg.get("controller", {})
     if "controller" in spec:
         controller = _split_controller(f"{where}.controller", spec["controller"], robot_controller, robot, count,
@@ -292,7 +295,7 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     else:
         reference = Segments(*(x.repeat(reps, *[1] * (x.dim() - 1)) for x in segments[:3]), *segments[3:])
     try:
-        runs = simulate(robot, reference, W + samples, dt, controller=controller, faults=run_faults,
+        runs = simulate(true_arm, reference, W + samples, dt, controller=controller, faults=run_faults,
                         fault_names=names, n_catalogue=len(faults), noise=Noise(**noise_cfg),
                         dither=spec.get("dither", 0.0), mismatch=mismatch, stick_slip=stick_slip,
                         joint_stops=spec.get("joint_stops", False), feedback=robot_controller.get("feedback", "noise_free"),
@@ -387,7 +390,7 @@ def _segments(where: str, section, ref_cfg: dict, robot: robots.Robot, count: in
 def _mismatch(where: str, section, robot: robots.Robot, count: int, generator: torch.Generator,
               reps: int) -> Mismatch:
     """Per-trajectory payload and friction scales, repeated over the conditions."""
-    p = _check_fields(where, section, {"payload", "friction_scale", "payload_link"} | FRICTION_LAW_FIELDS)
+    p = _check_fields(where, section, {"payload", "friction_scale", "payload_link", "coulomb"} | FRICTION_LAW_FIELDS)
     link = _int(f"{where}.payload_link", p.get("payload_link", robot.dof - 1))
     if link >= robot.dof:
         raise ConfigError(f"{where}.payload_link: body {link} does not exist (the robot has {robot.dof})")
@@ -435,6 +438,15 @@ def _friction_law(where: str, cfg: Mapping, section: Mapping, robot: robots.Robo
     except ValueError as err:
         raise ConfigError(f"{where}: {err}") from None
     return 0.0, law
+
+
+def _with_coulomb(where: str, robot: robots.Robot, levels) -> robots.Robot:
+    """The plant with Coulomb friction of `levels` N·m per joint (a number or one per joint, both
+    directions) in place of the robot's: a split's arm with the friction its model lacks."""
+    values = torch.as_tensor(levels if isinstance(levels, Sequence) else [levels] * robot.dof, dtype=robot.dtype)
+    if values.shape != (robot.dof,) or not bool((torch.isfinite(values) & (values >= 0)).all()):
+        raise ConfigError(f"{where}: expected a level >= 0 N·m or {robot.dof} of them, got {levels!r}")
+    return robot.with_parameters(coulomb=torch.stack([values, -values], 1))
 
 
 ROBOT_CONTROLLER_FIELDS = CONTROLLER_FIELDS | {"feedback"}

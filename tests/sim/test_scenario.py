@@ -233,3 +233,13 @@ def test_a_split_draws_each_trajectorys_friction_law_and_its_twins_share_it():
     assert runs.settings["coulomb_velocity"] == 0
     still = runs.qd_true[:6, :15]                       # the hold before the motion: stuck, not creeping
     assert torch.equal(still, torch.zeros_like(still))
+
+
+def test_the_two_link_scenario_plant_has_the_coulomb_friction_its_model_lacks(scenario_runs):
+    """plant.coulomb: the two-link arm's model has viscous friction only; its scenario plant sticks in
+    the holds (q̇ exactly 0), which no viscous-only arm can do, and its controller's model is not it."""
+    runs = scenario_runs
+    assert robots.load("twolink").coulomb.abs().max() == 0
+    assert runs.settings["controller"]["model_is_plant"] is False
+    first_hold = runs.qd_true[:, :5]                     # every run begins with a hold of at least 0.05 s
+    assert torch.equal(first_hold, torch.zeros_like(first_hold))
