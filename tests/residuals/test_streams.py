@@ -10,6 +10,7 @@ import torch
 from fdi import residuals, robots, sim
 from fdi.detect.detector import Detector
 from fdi.rbf import fit
+from fdi.residuals.friction import FrictionBand
 from fdi.residuals.mlp_network import ResidualMLP
 from tests.tolerances import ROUNDING, assert_clear_of_threshold, threshold_between
 
@@ -32,6 +33,9 @@ def generator_of(kind: str, arm: robots.Robot, runs) -> residuals.ResidualGenera
         return residuals.ModelResidual([0, 1], arm, dt=0.01)
     if kind == "momentum":
         return residuals.MomentumResidual([0, 1], arm, dt=0.01, gain=30.0)
+    if kind == "momentum_band":   # the friction band's deadzone near rest, at these runs' residual scale
+        band = FrictionBand("deadzone", rest=(2.0, 0.5), motion=(1.0, 1.0), velocity=0.2)
+        return residuals.MomentumResidual([0, 1], arm, dt=0.01, gain=30.0, friction_band=band)
     torch.manual_seed(0)  # an untrained correction: what is tested is that both paths compute it alike
     mlp = ResidualMLP(2, hidden=5, predict_increment=False)
     fault_free = runs.labels[0] == 0
@@ -41,7 +45,7 @@ def generator_of(kind: str, arm: robots.Robot, runs) -> residuals.ResidualGenera
 
 
 @pytest.mark.parametrize("rule", ["catalogue", "unknown_rule", "residual_gate"])
-@pytest.mark.parametrize("kind", ["model", "momentum", "hybrid"])
+@pytest.mark.parametrize("kind", ["model", "momentum", "momentum_band", "hybrid"])
 def test_monitor_matches_detect(kind, rule, runs):
     unknown = rule == "unknown_rule"
     arm = robots.load("twolink")
