@@ -91,6 +91,7 @@ from fdi.sim.identify import Transitions, identify, load_parameters, save_parame
 from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, StickSlip, check_dt
 from fdi.sim.recording import read_recording, recording_runs
 from fdi.sim.runs import Runs
+from fdi.sim.seeds import named_generator
 from fdi.sim.simulate import Noise, simulate
 from fdi.errors import ConfigError, config_errors
 from fdi.validation import integer
@@ -115,11 +116,6 @@ def plain(x):
     if isinstance(x, Sequence) and not isinstance(x, (str, bytes)):
         return [plain(v) for v in x]
     return x
-
-
-def split_seed(seed: int, split: str) -> int:
-    """A 63-bit seed for one split, independent across splits."""
-    return int.from_bytes(hashlib.sha256(f"{seed}:{split}".encode()).digest()[:8], "little") >> 1
 
 
 def _check_fields(where: str, section, allowed: set[str], required: Sequence[str] = ()) -> dict:
@@ -232,7 +228,7 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     count = _int(f"{where}.trajectories", spec["trajectories"], 1)
     samples = _int(f"{where}.samples", spec["samples"], 1)
 
-    generator = torch.Generator().manual_seed(split_seed(seed, split))
+    generator = named_generator(seed, split)
     ref_cfg = _check_fields("reference", cfg["reference"], {"duration", "named", "margin", "max_displacement",
                                                             "min_displacement"},
                             ("duration",))
