@@ -11,6 +11,8 @@
 - `Quintic`, `Segments`, `random_motions`, `random_waypoints`: reference motions; `ComputedTorque`,
   `PID`, `PerRun`, `nominal_model`: the controllers; `Mismatch`: per-run payload and friction of the plant;
   `StickSlip`: the plant's friction with stiction (breakaway level, Stribeck curve).
+- `Noise`, `Sensors`: the measurement chain (Gaussian noise; encoder quantisation, velocity estimate,
+  torque sensor, sample jitter, dropped samples: `fdi.sim.sensors`).
 - `make_split`: the data sets of a robot's config (conf/robot/*.yaml), simulated or read from
   recordings (`read_recording`, `recording_runs`); `identify`: the nominal model fitted to recordings,
   `identify_nominal` / `nominal_robot`: that step of the app and the run's model.
@@ -22,7 +24,8 @@ from fdi.sim.faults import (FAULT_TYPES, Fault, FreeSwinging, LockedJoint, LossO
                             fault_from_dict)
 from fdi.sim.plant import MAX_STEP, Mismatch, Plant, SimulationError, StickSlip, rollout
 from fdi.sim.runs import DEFAULT_CACHE_DIR, MOTION_CHANGE, Runs
-from fdi.sim.simulate import Noise, simulate
+from fdi.sim.sensors import Noise, SensorChain, Sensors
+from fdi.sim.simulate import simulate
 from fdi.sim.identify import Identification, Transitions, identify, load_parameters, save_parameters
 from fdi.sim.recording import Recording, read_recording, recording_runs
 from fdi.sim.splits import ConfigError, data_identity, identify_nominal, load_robot, make_split, nominal_robot
@@ -32,4 +35,5 @@ __all__ = ["ComputedTorque", "ConfigError", "data_identity", "DEFAULT_CACHE_DIR"
            "load_robot", "LockedJoint", "LossOfEffectiveness", "make_split", "MAX_STEP", "Mismatch",
            "MOTION_CHANGE", "Noise", "nominal_model", "nominal_robot", "PerRun", "PID", "Plant", "Quintic",
            "random_motions", "random_waypoints", "read_recording", "Recording", "recording_runs", "rollout",
-           "Runs", "save_parameters", "Segments", "simulate", "SimulationError", "StickSlip", "TorqueBias", "Transitions"]
+           "Runs", "save_parameters", "Segments", "SensorChain", "Sensors", "simulate", "SimulationError",
+           "StickSlip", "TorqueBias", "Transitions"]

@@ -42,10 +42,14 @@ MOTION_CHANGE = 1e-3
 class Runs:
     """B closed-loop runs of T sample intervals (T+1 samples) of an n-joint robot.
 
-    q, qd: measured (noisy) joint positions and velocities (B, T+1, n); q_true, qd_true: the same
-        without noise; q_ref: the reference positions (B, T+1, n).
-    tau: commanded torques (B, T, n), tau[:, t] held over interval t, within the torque limits;
-        saturated: (B, T, n) bool, where the controller's torque was clipped to the limits.
+    q, qd: measured joint positions and velocities (B, T+1, n): noisy, and with `fdi.sim.Sensors`
+        quantised, estimated from the encoder, read early (jitter), NaN where a sample was dropped;
+        q_true, qd_true: the plant's states; q_ref: the reference positions (B, T+1, n).
+    tau: the torques of the intervals (B, T, n), the detectors' measured torque: by default the
+        commanded torque tau[:, t] held over interval t, within the torque limits; with a torque
+        sensor (`fdi.sim.Sensors`) what it reports of that command (k_scale·lag(command) + bias, see
+        `fdi.sim.sensors`), NaN at dropped samples. saturated: (B, T, n) bool, where the controller's
+        torque was clipped to the limits.
     labels: (B, T) int64, the fault class acting over interval t (0 = none, k = fault_names[k]).
     faults: per run the `Fault` (sample indices of the simulation, see time_offset) or None.
     start, goal: (B, n) the reference motion's endpoints; delay: (B,) when each run's motion began

@@ -1,8 +1,10 @@
-"""`simulate`: closed-loop runs (reference, controller, faulty plant, measurement noise) as `Runs`.
+"""`simulate`: closed-loop runs (reference, controller, faulty plant, sensors) as `Runs`.
 
 Each run starts at rest at its reference start. At every sample t the sensors measure the state
-(plus Gaussian noise), the controller computes the torque from the measured or the true state and
-the reference at t·Δt, and the plant integrates interval t with that torque held.
+(Gaussian noise, and the encoder, velocity estimate and sample jitter of `fdi.sim.Sensors`), the
+controller computes the torque from the measured or the true state and the reference at t·Δt, and
+the plant integrates interval t with that torque held. After the last sample the torque sensor's
+chain and the dropped samples are applied to the record.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ import json
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -23,37 +24,17 @@ from fdi.sim.faults import Fault, Schedule, check_faults
 from fdi.sim.plant import (COULOMB_VELOCITY, Integrator, Mismatch, Plant, StickSlip, check_dt, check_substeps,
                            default_substeps)
 from fdi.sim.runs import Runs, settings_key
+from fdi.sim.sensors import Noise, SensorChain, Sensors
 from fdi.validation import as_tensor, integer
 
 FEEDBACK = ("noise_free", "measured")
 
 
-@dataclass(frozen=True)
-class Noise:
-    """Variances of the zero-mean Gaussian measurement noise on q (rad²) and q̇ ((rad/s)²), a
-    number or one per joint. The paper's two-link values: Noise(q=0.005, qd=0.05)."""
-
-    q: float | Sequence[float] = 0.0
-    qd: float | Sequence[float] = 0.0
-
-    def variances(self, robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
-        """The variances as (n,) tensors for q and q̇; clear errors for bad values."""
-        out = []
-        for name in ("q", "qd"):
-            var = as_tensor(f"noise.{name}", getattr(self, name), dtype=robot.dtype, device=robot.device)
-            if var.dim() > 1 or (var.dim() == 1 and len(var) != robot.dof):
-                raise ValueError(f"noise.{name}: expected a variance or {robot.dof} of them, got shape "
-                                 f"{tuple(var.shape)}")
-            if bool((~torch.isfinite(var) | (var < 0)).any()):
-                raise ValueError(f"noise.{name}: variances must be finite and >= 0, got {var.tolist()}")
-            out.append(var.expand(robot.dof))
-        return out[0], out[1]
-
-
 def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: float, *,
              controller: ComputedTorque | PID | PerRun | None = None, faults: Sequence[Fault | None] | None = None,
              fault_names: Sequence[str] | None = None, n_catalogue: int | None = None, noise: Noise = Noise(),
-             feedback: str = "noise_free", dither: float | Sequence[float] = 0.0, mismatch: Mismatch | None = None,
+             sensors: Sensors = Sensors(), feedback: str = "noise_free", dither: float | Sequence[float] = 0.0,
+             mismatch: Mismatch | None = None,
              stick_slip: StickSlip | None = None, joint_stops: bool = False,
              substeps: int | None = None, coulomb_velocity: float = COULOMB_VELOCITY, seed: int = 0,
              cache_dir: str | Path | None = None, settings: Mapping | None = None,
@@ -67,20 +48,23 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
     of this simulation). fault_names: the fault classes, in label order ("none" first, added if
     absent); default: the runs' fault names in order of first appearance. n_catalogue: how many of
     them (classes 1..n_catalogue) are the detector's catalogue, the later ones faults outside it
-    (`Runs.n_catalogue`; default all). noise: measurement noise variances.
-    feedback: "noise_free" (the controller sees the true state; the noise only corrupts the
-    recorded measurements) or "measured" (it sees the noisy measurements). dither: standard
-    deviation (N·m, a number or one per joint) of a white Gaussian torque added to the controller's
-    command at every sample, within the torque limits, and recorded in `tau`: the excitation an
+    (`Runs.n_catalogue`; default all). noise: measurement noise variances. sensors: encoder
+    quantisation, velocity estimate, torque sensor, sample jitter and dropped samples
+    (`fdi.sim.Sensors`, see `fdi.sim.sensors`; all off by default).
+    feedback: "noise_free" (the controller sees the true state; the sensors only corrupt the
+    recorded measurements) or "measured" (it sees the measured q, q̇; the torque sensor and the
+    dropped samples are the record's only). dither: standard deviation (N·m, a number or one per
+    joint) of a white Gaussian torque added to the controller's command at every sample, within the
+    torque limits, and recorded in `tau` (through the torque sensor): the excitation an
     identification experiment injects so that data from a tracking loop, where τ otherwise follows
     from the state, shows how the arm responds to the torque. mismatch: per-run payload and friction
     of the true arm (`fdi.sim.Mismatch`). stick_slip: the plant's friction with stiction
     (`fdi.sim.StickSlip`, with coulomb_velocity = 0; per-run values (B, n) allowed). joint_stops: a joint reaching a limit stops there
     (inelastic, at the sample rate: e.g. a free-swinging link falling onto its stop) instead of
     raising SimulationError. substeps, coulomb_velocity: see `fdi.sim.rollout`.
-    seed: seeds the noise. cache_dir: if given, the result is cached there under a hash of every
-    setting and parameter, and reloaded on an identical call; an entry that cannot be read (or holds
-    other runs) is reported in a RuntimeWarning and simulated again. settings: extra plain data
+    seed: seeds the noise, dither and sensors. cache_dir: if given, the result is cached there under
+    a hash of every setting and parameter, and reloaded on an identical call; an entry that cannot
+    be read (or holds other runs) is reported in a RuntimeWarning and simulated again. settings: extra plain data
     recorded in `Runs.settings["config"]` (and hashed). progress: called with (samples done,
     samples) after each sample (e.g. `fdi.progress.Stage.update`).
 
@@ -110,8 +94,9 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
         raise ValueError(f"n_catalogue: {n_catalogue} catalogue classes but only {len(names) - 1} fault classes")
     if mismatch is not None:
         mismatch.check(B, n)
-    var_q, var_qd = noise.variances(robot)
-    std_q, std_qd = var_q.sqrt(), var_qd.sqrt()
+    generator = torch.Generator().manual_seed(seed)  # the noise's and the dither's
+    chain = SensorChain(robot, noise, sensors, B, T, dt, seed, generator)
+    var_q, var_qd = chain.variances
     dither = as_tensor("dither", dither, dtype=robot.dtype, device=robot.device)
     if dither.dim() > 1 or (dither.dim() == 1 and len(dither) != n) or not bool(
             (torch.isfinite(dither) & (dither >= 0)).all()):
@@ -140,6 +125,8 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
         record["stick_slip"] = stick_slip.record()
     if joint_stops:
         record["joint_stops"] = True
+    if not chain.sensors.is_default():
+        record["sensors"] = chain.sensors.record()
     try:
         json.dumps(record)
     except (TypeError, ValueError) as err:
@@ -159,14 +146,12 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
 
     schedule = Schedule.build(faults, B, n, T, robot.dtype, robot.device)
     integrator = Integrator(plant, dt, substeps, schedule, check_limits=True, joint_stops=bool(joint_stops))
-    generator = torch.Generator().manual_seed(seed)
     controller.begin(B, dt)
     q, qd = reference.start.clone(), torch.zeros_like(reference.start)
     out: dict[str, list[torch.Tensor]] = {k: [] for k in ("q", "qd", "q_true", "qd_true", "q_ref", "tau",
                                                           "saturated")}
     for t in range(T + 1):
-        e = torch.randn(2, B, n, generator=generator, dtype=robot.dtype).to(robot.device)
-        q_meas, qd_meas = q + std_q * e[0], qd + std_qd * e[1]
+        q_meas, qd_meas = chain.measure(q, qd)
         q_ref, qd_ref, qdd_ref = reference(t * dt)
         for k, v in (("q", q_meas), ("qd", qd_meas), ("q_true", q), ("qd_true", qd), ("q_ref", q_ref)):
             out[k].append(v)
@@ -187,7 +172,10 @@ def simulate(robot: Robot, reference: Quintic | Segments, samples: int, dt: floa
     steps = torch.arange(T, device=robot.device)
     on = (schedule.start[:, None] <= steps) & (steps < schedule.stop[:, None])
     cls = torch.tensor([0 if f is None else names.index(f.name) for f in faults], device=robot.device)
-    runs = Runs(**{k: torch.stack(v, 1) for k, v in out.items()}, labels=cls[:, None] * on,
+    recorded = {k: torch.stack(v, 1) for k, v in out.items()}
+    recorded["q"], recorded["qd"], recorded["tau"] = chain.drop(recorded["q"], recorded["qd"],
+                                                                chain.torque(recorded["tau"]))
+    runs = Runs(**recorded, labels=cls[:, None] * on,
                 start=reference.start, goal=reference.goal, delay=reference.delay,
                 time_offset=torch.zeros(B, dtype=torch.int64, device=robot.device),
                 fault_effect=torch.tensor([0.0 if f is None else math.nan for f in faults], dtype=robot.dtype,

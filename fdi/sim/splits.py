@@ -49,10 +49,18 @@ Config schema (defaults in brackets; angles in rad, times in s):
         torque_limits [robot's effort limits]; feedback [noise_free] | measured;
         nominal: {mass_scale [1], perturbation [0], seed [0], friction [true]} (see nominal_model)
     noise: {q [0], qd [0]}: measurement noise variances (a split's own `noise` replaces it)
+    sensors [{}]: the rest of the measurement chain (fdi.sim.sensors; a split's own `sensors`
+        replaces it): {resolution [null]: encoder rad per count (a number or one per joint),
+        velocity [measured] | difference | lowpass (with velocity_cutoff: Hz; both derived from the
+        encoder, so noise.qd must be 0), torque_scale [1], torque_bias [0] (N·m): a number or
+        [lo, hi] drawn uniformly per trajectory and joint, torque_bandwidth [null]: the current
+        loop's cut-off (Hz), jitter [0]: largest read latency (s, < dt), dropout [0]: probability
+        that a sample is lost (recorded as NaN)}
     faults: the catalogue, e.g. [{type: locked, joint: 0}, ...]; class k = entry k (1-based)
     data: {<split>: {trajectories, samples, conditions [none], motion [random] | named,
-        window [0], onset [0], stop [null], noise [the robot's], dither [0]: torque excitation std
-        (N·m, a number or one per joint; see `simulate`), recording [null]: a file to read instead,
+        window [0], onset [0], stop [null], noise [the robot's], sensors [the robot's],
+        dither [0]: torque excitation std (N·m, a number or one per joint; see `simulate`),
+        recording [null]: a file to read instead,
         plant [none], controller [the robot's],
         joint_stops [false]: joints stop at their limits (a free-swinging link falls onto its stop)}}
       conditions: "none", a class name of the catalogue, or a fault outside it as a mapping such as
@@ -92,7 +100,8 @@ from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, StickSlip
 from fdi.sim.recording import read_recording, recording_runs
 from fdi.sim.runs import Runs
 from fdi.sim.seeds import named_generator
-from fdi.sim.simulate import Noise, simulate
+from fdi.sim.sensors import Noise, Sensors
+from fdi.sim.simulate import simulate
 from fdi.errors import ConfigError, config_errors
 from fdi.validation import integer
 
@@ -100,9 +109,10 @@ IDENTIFIED_FILE = "identified_model.json"  # the identified nominal model, besid
 
 # `fdi`: the detector's settings (read by fdi.pipeline), ignored here.
 ROBOT_FIELDS = {"name", "urdf", "fixed_joints", "armature", "friction", "dt", "substeps", "coulomb_velocity",
-                "friction_law", "static_friction", "stribeck_velocity", "reference", "controller", "noise", "faults", "data", "fdi", "nominal"}
-SPLIT_FIELDS = {"trajectories", "samples", "conditions", "motion", "window", "onset", "stop", "noise", "dither",
-                "recording", "plant", "controller", "joint_stops"}
+                "friction_law", "static_friction", "stribeck_velocity", "reference", "controller", "noise", "sensors",
+                "faults", "data", "fdi", "nominal"}
+SPLIT_FIELDS = {"trajectories", "samples", "conditions", "motion", "window", "onset", "stop", "noise", "sensors",
+                "dither", "recording", "plant", "controller", "joint_stops"}
 NOMINAL_FIELDS = {"identify", "split", "iterations", "prior", "parameters"}
 MOTION_FIELDS = {"segments", "duration", "hold", "profile", "ramp", "margin", "max_displacement", "min_displacement"}
 CONTROLLER_FIELDS = {"type", "kp", "kd", "ki", "torque_limits", "nominal"}
@@ -285,6 +295,7 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     try:
         runs = simulate(robot, reference, W + samples, dt, controller=controller, faults=run_faults,
                         fault_names=names, n_catalogue=len(faults), noise=Noise(**noise_cfg),
+                        sensors=_sensors(where, cfg, spec, robot, count, seed, split, reps),
                         dither=spec.get("dither", 0.0), mismatch=mismatch, stick_slip=stick_slip,
                         joint_stops=spec.get("joint_stops", False), feedback=robot_controller.get("feedback", "noise_free"),
                         substeps=cfg.get("substeps"), coulomb_velocity=coulomb_velocity,
@@ -341,6 +352,28 @@ def _range(where: str, x, low: float = 0.0) -> tuple[float, float]:
     if not low <= pair[0] <= pair[1]:
         raise ConfigError(f"{where}: needs {low} <= lo <= hi, got {x!r}")
     return float(pair[0]), float(pair[1])
+
+
+SENSOR_FIELDS = {"resolution", "velocity", "velocity_cutoff", "torque_scale", "torque_bias", "torque_bandwidth",
+                 "jitter", "dropout"}
+
+
+def _sensors(where: str, cfg: Mapping, spec: Mapping, robot: robots.Robot, count: int, seed: int, split: str,
+             reps: int) -> Sensors:
+    """The split's sensors (or the robot's): torque_scale and torque_bias a number or [lo, hi] drawn
+    uniformly per trajectory and joint (the same arm under every condition), each from its own
+    stream so that the other draws of the split stay as they were."""
+    prefix = f"{where}." if "sensors" in spec else ""   # the errors name the key: [data.<split>.]sensors.<field>
+    section = _check_fields(f"{prefix}sensors", spec.get("sensors", cfg.get("sensors", {})), SENSOR_FIELDS)
+    for key, low in (("torque_scale", 0.0), ("torque_bias", -math.inf)):
+        if key in section:
+            bounds = _range(f"{prefix}sensors.{key}", section[key], low)
+            drawn = _uniform(bounds, (count, robot.dof), named_generator(seed, f"{split}.sensors.{key}"))
+            section[key] = drawn.to(robot.dtype).repeat(reps, 1)
+    try:
+        return Sensors(**section).check(robot, count * reps, cfg["dt"])
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{prefix}{err}") from None
 
 
 def _uniform(bounds: tuple[float, float], shape: tuple[int, ...], generator: torch.Generator) -> torch.Tensor:
