@@ -5,7 +5,7 @@ element is off by default, and with all of them off the chain is the Gaussian no
 same random draws. `SensorChain` applies them to one batch of runs, in this order:
 
 Per sample k, inside the control loop (causal: `feedback="measured"` feeds these back):
-1. sample instant (`jitter` J s): the state is read ε_k ~ U(0, J) before the instant k·Δt at which
+1. sample instant (`jitter` J s): the state (all joints) is read ε_k ~ U(0, J) before the instant k·Δt at which
    the drive applies the next command. The drive keeps its own clock, so the plant integrates exact
    intervals Δt; the read's latency varies. A log stamped k·Δt (what a detector sees) then holds
    q(k·Δt − ε_k), q̇(k·Δt − ε_k): cubic Hermite interpolation between the plant's samples k−1 and k
@@ -108,15 +108,17 @@ class Sensors:
         and torque_bias (n,) or (B, n)); ValueError naming the field and value for bad settings."""
         if self.velocity not in VELOCITY:
             raise ValueError(f"sensors.velocity: expected one of {VELOCITY}, got {self.velocity!r}")
-        if (self.velocity == "lowpass") != (self.velocity_cutoff is not None):
-            raise ValueError(f"sensors.velocity_cutoff: the cut-off (Hz) goes with velocity='lowpass' only, got "
-                             f"velocity={self.velocity!r}, velocity_cutoff={self.velocity_cutoff!r}")
+        if self.velocity == "lowpass" and self.velocity_cutoff is None:
+            raise ValueError("sensors.velocity_cutoff: velocity='lowpass' needs the filter's cut-off (Hz), got None")
+        if self.velocity != "lowpass" and self.velocity_cutoff is not None:
+            raise ValueError(f"sensors.velocity_cutoff: a cut-off goes with velocity='lowpass' only, got "
+                             f"velocity_cutoff={self.velocity_cutoff!r} with velocity={self.velocity!r}")
         for name in ("velocity_cutoff", "torque_bandwidth"):
             if getattr(self, name) is not None:
                 finite_number(f"sensors.{name}", getattr(self, name), above=0, unit="Hz")
         jitter = finite_number("sensors.jitter", self.jitter, at_least=0, unit="s")
         if jitter >= dt:
-            raise ValueError(f"sensors.jitter: a sample is read less than one period ({dt:g} s) early, got {jitter!r}")
+            raise ValueError(f"sensors.jitter: expected a latency below the sample period {dt:g} s, got {jitter!r}")
         if not 0 <= finite_number("sensors.dropout", self.dropout, at_least=0) < 1:
             raise ValueError(f"sensors.dropout: expected a probability in [0, 1), got {self.dropout!r}")
         resolution = None if self.resolution is None else _per_joint("resolution", self.resolution, robot, None)

@@ -146,14 +146,15 @@ def test_dropped_samples_are_nan_at_the_drawn_places():
 
 def test_bad_sensor_settings_are_named():
     cases = [(dict(velocity="spline"), "sensors.velocity: expected one of"),
-             (dict(velocity="lowpass"), "sensors.velocity_cutoff"),
-             (dict(velocity_cutoff=5.0), "sensors.velocity_cutoff"),
+             (dict(velocity="lowpass"), r"sensors.velocity_cutoff: velocity='lowpass' needs the filter's cut-off"),
+             (dict(velocity_cutoff=5.0), r"sensors.velocity_cutoff: a cut-off goes with velocity='lowpass' only, got "
+                                         r"velocity_cutoff=5.0 with velocity='measured'"),
              (dict(resolution=-1e-3), r"sensors.resolution: expected counts of > 0 rad, got \[-0.001, -0.001\]"),
              (dict(resolution=[1e-3] * 3), r"sensors.resolution: expected one of the shapes .* got \(3,\)"),
              (dict(torque_scale=0.0), "sensors.torque_scale: expected factors > 0"),
              (dict(torque_bias=[math.nan, 0.0]), "sensors.torque_bias: expected finite values"),
              (dict(torque_bandwidth=0), "sensors.torque_bandwidth: expected a finite number > 0 .Hz., got 0"),
-             (dict(jitter=0.01), r"sensors.jitter: a sample is read less than one period \(0.01 s\) early, got 0.01"),
+             (dict(jitter=0.01), r"sensors.jitter: expected a latency below the sample period 0.01 s, got 0.01"),
              (dict(dropout=1.0), r"sensors.dropout: expected a probability in \[0, 1\), got 1.0")]
     for kw, message in cases:
         with pytest.raises(ValueError, match=message):
@@ -191,7 +192,7 @@ def test_split_draws_the_torque_sensor_per_trajectory_from_its_own_stream():
     ({"torque_scale": [1.03, 0.97]}, r"data.test.sensors.torque_scale: needs 0.0 <= lo <= hi, got \[1.03, 0.97\]"),
     ({"torque_bias": "big"}, r"data.test.sensors.torque_bias: expected a number or \[lo, hi\], got 'big'"),
     ({"velocity": "difference"}, r"noise.qd: a velocity derived from the encoder"),
-    ({"jitter": 0.02}, r"data.test.sensors.jitter: a sample is read less than one period"),
+    ({"jitter": 0.02}, r"data.test.sensors.jitter: expected a latency below the sample period 0.01 s, got 0.02"),
     ({"dropout": -0.1}, r"data.test.sensors.dropout: expected a finite number >= 0, got -0.1"),
 ])
 def test_split_sensor_config_errors_name_the_field(sensors, message):
