@@ -198,3 +198,11 @@ def test_split_draws_the_torque_sensor_per_trajectory_from_its_own_stream():
 def test_split_sensor_config_errors_name_the_field(sensors, message):
     with pytest.raises(ConfigError, match=message):
         sim.make_split(config(sensors=sensors), "test")
+
+
+def test_sensor_settings_key_the_cache(tmp_path):
+    sensors = sim.Sensors(resolution=1e-4, torque_bias=[0.2, 0.0], dropout=0.05)
+    first = runs_of(sensors, samples=25, cache_dir=tmp_path)
+    assert runs_of(sensors, samples=25, cache_dir=tmp_path) == first and len(list(tmp_path.iterdir())) == 1
+    other = runs_of(replace(sensors, torque_bias=[0.3, 0.0]), samples=25, cache_dir=tmp_path)
+    assert len(list(tmp_path.iterdir())) == 2 and not torch.equal(other.tau.nan_to_num(), first.tau.nan_to_num())
