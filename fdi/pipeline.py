@@ -273,9 +273,11 @@ def with_friction_band(observer: MomentumResidual, band: Mapping, data: dict[str
     runs = data[split]
     residual = observer.residuals(runs.q, runs.qd, runs.tau)
     residual = residual.masked_fill((runs.labels != 0).unsqueeze(-1), math.nan)  # fault-free time only
+    breakaway = band.get("breakaway") or 0.0  # × the model's Coulomb level: what friction can hold
+    floor = (breakaway * observer.model.coulomb.abs().amax(-1)[observer.joints]).tolist()
     with config_errors("residual.friction_band: "):
         fitted = fit_band(band["mode"], residual, pattern_speed(runs.qd, columns(observer.joints)),
-                          band["velocity"], band.get("quantile", 0.999))
+                          band["velocity"], band.get("quantile", 0.999), rest_floor=floor)
     log.info("friction band (%s, fitted on %s): rest %s, motion %s", fitted.mode, split,
              [round(x, 3) for x in fitted.rest], [round(x, 3) for x in fitted.motion])
     return observer.with_friction_band(fitted)

@@ -10,4 +10,5 @@ friction_band:         # friction's uncertainty near rest (fdi/residuals/frictio
   mode: none           # none | deadzone (the residual outside the band) | scale (divided by the spread)
   velocity: 0.05       # rad/s: the speed over which the band fades
   quantile: 0.999      # of the fault-free |residual| at rest and in motion it is fitted to
+  breakaway: null      # or b: the band at rest is at least b × the model's Coulomb level (N·m)
   split: ${evaluation.validation}   # whose fault-free time it is fitted on (the calibration's split)

@@ -21,13 +21,16 @@ one of two ways:
 
 `fit_band` learns `rest` and `motion` from fault-free patterns: motion = the `quantile` of |r| in
 motion (v > 2·velocity), rest = the same quantile at rest (v < velocity / 2) minus motion (at least
-0). The RBFN's features, the unknown-fault rule's novelty and the calibration all read the
+0), or a floor if larger. The fault-free data show only the holding torques their controllers
+asked for (a PD loop holds a joint with less than an integrator winds up against it), so the floor
+is what friction can hold in principle: `breakaway` × the model's Coulomb level, for a residual in
+N·m (`fdi.pipeline.with_friction_band`). The RBFN's features, the unknown-fault rule's novelty and the calibration all read the
 transformed residual, since they take the generator's output.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -94,9 +97,10 @@ def pattern_speed(qd: torch.Tensor, columns) -> torch.Tensor:
 
 
 def fit_band(mode: str, residual: torch.Tensor, speed: torch.Tensor, velocity: float,
-             quantile: float = 0.999) -> FrictionBand:
-    """The band of fault-free patterns' residuals and speeds `(..., n)` (NaN rows are skipped).
-    ValueError when the patterns hold no speed at rest or none in motion for some joint."""
+             quantile: float = 0.999, rest_floor: Sequence[float] | None = None) -> FrictionBand:
+    """The band of fault-free patterns' residuals and speeds `(..., n)` (NaN rows are skipped), its
+    rest levels at least `rest_floor` (one per joint). ValueError when the patterns hold no speed at
+    rest or none in motion for some joint."""
     finite_number("friction_band.velocity", velocity, above=0.0, unit="rad/s")
     if not 0.5 <= quantile <= 1.0:
         raise ValueError(f"friction_band.quantile: expected a value in [0.5, 1], got {quantile!r}")
@@ -112,5 +116,6 @@ def fit_band(mode: str, residual: torch.Tensor, speed: torch.Tensor, velocity: f
                              "fitting the band needs both")
         level = float(torch.quantile(moving, quantile))
         motion.append(level)
-        rest.append(max(float(torch.quantile(still, quantile)) - level, 0.0))
+        floor = 0.0 if rest_floor is None else float(rest_floor[j])
+        rest.append(max(float(torch.quantile(still, quantile)) - level, floor))
     return FrictionBand(mode, tuple(rest), tuple(motion), float(velocity))

@@ -40,6 +40,8 @@ def test_fit_band_takes_the_quantiles_at_rest_and_in_motion():
     expected_rest = [float(at_rest[torch.isfinite(at_rest).all(-1), j].max()) - m for j, m in enumerate(expected_motion)]
     assert band.motion == pytest.approx(expected_motion, rel=1e-15)
     assert band.rest == pytest.approx(expected_rest, rel=1e-15)
+    floored = fit_band("deadzone", r, speed, velocity=0.05, quantile=1.0, rest_floor=[100.0, 0.0])
+    assert floored.rest == pytest.approx([100.0, expected_rest[1]], rel=1e-15)   # what friction can hold
     with pytest.raises(ValueError, match="joint 0 has 0 fault-free patterns at rest"):
         fit_band("deadzone", r[500:], speed[500:], velocity=0.05)
     with pytest.raises(ValueError, match="friction_band.mode"):
