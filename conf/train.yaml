@@ -34,7 +34,7 @@ objective:
   false_alarm_rate: 1.0
   missed_rate: 1.0
   misisolated_rate: 1.0  # a declaration of the wrong fault is as bad as none: without it a search picks
-  delay_fraction: 0.1    # detectors that misisolate (issue 11: 14 of 51 two-link test runs)
+  delay_fraction: 0.1    # detectors that misisolate (one such pick: 14 of 51 two-link test runs)
 # A multirun job that fails writes error.json into its directory, then returns NaN (nan: the basic
 # sweeper runs the other jobs and the summary marks it) or re-raises (raise: what Optuna needs to
 # record a failed trial).

@@ -4,7 +4,7 @@ and where it goes, stage by stage.
     PYTHONPATH=. python scripts/bench_main.py [--no-command] [override ...]
 
 1. The command itself, in a fresh process with a fresh cache directory (`cache_dir`): its wall time
-   is the figure of issue 12 (target ≤ 25 s on the 2-core machine) and its metrics are printed.
+   is the main job's figure in docs/benchmarks.md (target ≤ 25 s) and its metrics are printed.
 2. The same job in this process (`fdi.pipeline.run`, fresh cache again) with its stages timed:
    imports, nominal identification, the simulation of each split, MLP training, feature scale,
    centre selection and weights, evaluation, the test residuals and figures, TensorBoard, the

@@ -16,7 +16,7 @@ inputs, 250 centres, 3 outputs, N = 3, on a synthetic recording of its plant,
 model, an RBFN of 250 centres fitted (global ridge) on their features of a short closed-loop Puma
 simulation with the paper's three free-swinging faults, stepped on that simulation; the hybrid's
 correction MLP (9-29-3) is untrained (the latency does not depend on its weights).
-Targets (issue 12): median ≤ 20 µs with the MLP residual, ≤ 100 µs with the others (a 1 kHz loop
+Targets: median ≤ 20 µs with the MLP residual, ≤ 100 µs with the others (a 1 kHz loop
 has 1000 µs).
 """
 

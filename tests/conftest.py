@@ -1,6 +1,6 @@
 """Suite-wide settings: torch intra-op threads, `FDI_TEST_THREADS` (default 1). The tests' batches
-are small, and on a 2-core machine a second intra-op thread only waits at barriers (a two-link run
-of 100 samples took 7.0 s with two threads next to a busy core, 1.3 s with one); run the suite with
+are small, and on a 2-core machine a second intra-op thread only waits at barriers, most of all
+next to a busy core; run the suite with
 `FDI_TEST_THREADS=2` to check that no result depends on the thread count (docs/testing.md)."""
 
 import os

@@ -63,7 +63,7 @@ data:                    # the paper's data sets; runs are condition-major
     conditions: [free_swinging_joint0, free_swinging_joint1, free_swinging_joint2, none]
     window: 100
     onset: 10
-  # The realistic scenario (issue 11; not used by the paper presets): whole 3 s runs of ordinary
+  # The realistic scenario (not used by the paper presets): whole 3 s runs of ordinary
   # operation. Two rest-to-rest segments, each after a hold of random length, ending at rest;
   # sensor noise σ_q = 1e-3 rad, σ_q̇ = 1e-2 rad/s (variances below); a plant whose last link's
   # mass and inertia differ by ±20 % and whose friction differs by ±30 % per joint from the

@@ -71,8 +71,7 @@ def merge_close(centers: torch.Tensor, distance: float) -> torch.Tensor:
 @contextmanager
 def one_thread():
     """Run torch ops on one intra-op thread. The SOM's loop is thousands of small sequential ops:
-    thread start-up and barriers cost more than they save, and on a busy machine far more (a
-    120k-element subtraction measured 1.5 ms on 2 shared cores, 0.06 ms on one)."""
+    thread start-up and barriers cost more than they save, and on a busy machine far more."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

@@ -104,9 +104,8 @@ class ResidualMLP(L.LightningModule):
 
 def fit_on_one_thread(trainer: L.Trainer, mlp: ResidualMLP, datamodule: L.LightningDataModule) -> None:
     """`trainer.fit(mlp, datamodule)` with torch on one intra-op thread (restored after): the ops of
-    such a network on mini-batches are too small to share, and shared they wait on each other; on the
-    2-core machine with its other core busy a step took 13 times as long on 2 threads as on one
-    (the same weights, bit for bit)."""
+    such a network on mini-batches are too small to share, and shared they wait on each other, most
+    of all next to a busy core (docs/benchmarks.md); the weights are the same, bit for bit."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

@@ -3,7 +3,7 @@
     >>> from fdi import robots
     >>> puma = robots.load("puma560")                # bundled: see robots.BUNDLED
     >>> qdd = puma.forward_dynamics(q, qd, tau)      # (..., 6)
-    >>> one = puma.single()                          # one state, float64 numpy, a few µs per call
+    >>> one = puma.single()                          # one state, float64 numpy, compiled kernels
     >>> qdd = one.forward_dynamics(q[0].numpy(), qd[0].numpy(), tau[0].numpy())
 
 `load` reads a URDF (a bundled one by name, any other by path) and the robot's parameter file

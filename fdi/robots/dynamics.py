@@ -1,6 +1,6 @@
 """Batched rigid-body dynamics of a kinematic tree in torch: RNEA, CRBA and a linear solve.
 
-Why this formulation (see docs/benchmarks.md, "Dynamics"): torch pays a fixed cost of a few µs per
+Why this formulation (see docs/benchmarks.md, "Dynamics"): torch pays a fixed cost per
 Python-level call (an op, but also a view or an index), and a 6-joint arm has only small dense
 algebra per joint; large batches are limited by the values written per sample. Hence:
 
@@ -23,9 +23,9 @@ algebra per joint; large batches are limited by the values written per sample. H
 - Forward dynamics solves M q̈ = τ − b with batched LAPACK for small batches and by Gauss-Jordan
   elimination written in torch ops on the (n, n, B) layout for large ones (`solve_spd`).
 
-A world-frame variant that vectorises everything but forward kinematics over the bodies (commit
-cc8f75b) needs half the ops but writes twice the values per sample; it is faster only below a
-batch of ~256 on the benchmark machine.
+A world-frame variant that vectorises everything but forward kinematics over the bodies needs
+half the ops but writes twice the values per sample; it is faster only for small batches
+(docs/benchmarks.md).
 
 Spatial vectors follow Featherstone: motion (ω, v), force (n, f), 6 rows, batch last.
 """

@@ -1,4 +1,4 @@
-"""The FDI pipeline end to end on tiny data, through the real Hydra configs (issue 5)."""
+"""The FDI pipeline end to end on tiny data, through the real Hydra configs."""
 
 import json
 import os

@@ -1,5 +1,5 @@
 """`+robot=urdf robot.urdf=PATH` end to end on tiny data: derived settings in config.json, radii
-from the data, overrides kept (issue 13); the `urdf_momentum` preset's detector and its file."""
+from the data, overrides kept; the `urdf_momentum` preset's detector and its file."""
 
 import json
 from pathlib import Path

@@ -1,6 +1,6 @@
 # SLURM through submitit: one array job, one task per sweep job (needs the slurm extra:
 # pip install -e ".[slurm]"). Each job gets cpus_per_task CPUs and as many torch threads
-# (`threads: null` follows cpus_per_task). A paper-size run takes 2-5 min on 2 cores.
+# (`threads: null` follows cpus_per_task). Run times: docs/benchmarks.md.
 #
 #   python scripts/train.py -m hydra/launcher=slurm hydra.launcher.partition=<yours> +robot=puma560 ...
 #
