@@ -95,21 +95,18 @@ class Detection:
 class Detector(nn.Module):
     """Residual generator + RBFN + decision rule for one robot, sample period and fault catalogue.
 
-    residual: a `fdi.residuals.ResidualGenerator` (a bare `ResidualMLP` is taken as the paper's
-    `MLPResidual` on `joints`); feature_scale: the RBFN inputs [residual, θ̇] are divided by it;
+    residual: a `fdi.residuals.ResidualGenerator` (the paper's: `MLPResidual`); feature_scale: the RBFN inputs [residual, θ̇] are divided by it;
     spec: a `DetectorSpec`, or its fields as keywords (robot, dof, joints, dt, faults,
     n_consecutive, threshold, joint_names); config: the run's configuration, kept in the file.
     """
 
-    def __init__(self, residual: ResidualGenerator | ResidualMLP, rbfn: RBFN, feature_scale: torch.Tensor,
+    def __init__(self, residual: ResidualGenerator, rbfn: RBFN, feature_scale: torch.Tensor,
                  spec: DetectorSpec | None = None, *, config: dict | None = None, **fields) -> None:
         super().__init__()
         self.spec = spec if spec is not None else DetectorSpec(**fields)
         if spec is not None and fields:
             raise TypeError(f"Detector: give a spec or its fields, not both ({sorted(fields)})")
         n = len(self.spec.joints)
-        if isinstance(residual, ResidualMLP):
-            residual = MLPResidual(self.spec.joints, residual)
         if residual.joints != list(self.spec.joints) or rbfn.n_inputs != 2 * n:
             raise ValueError(f"Detector: {n} monitored joints {list(self.spec.joints)} need a residual generator "
                              f"for those joints and an RBFN with {2 * n} inputs; got joints {residual.joints} "

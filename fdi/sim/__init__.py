@@ -24,9 +24,9 @@ from fdi.sim.runs import DEFAULT_CACHE_DIR, MOTION_CHANGE, Runs
 from fdi.sim.simulate import Noise, simulate
 from fdi.sim.identify import Identification, Transitions, identify, load_parameters, save_parameters
 from fdi.sim.recording import Recording, read_recording, recording_runs
-from fdi.sim.splits import ConfigError, data_identity, identify_nominal, load_robot, make_split, nominal_robot
+from fdi.sim.splits import data_identity, identify_nominal, load_robot, make_split, nominal_robot
 
-__all__ = ["ComputedTorque", "ConfigError", "data_identity", "DEFAULT_CACHE_DIR", "Fault", "fault_from_dict",
+__all__ = ["ComputedTorque", "data_identity", "DEFAULT_CACHE_DIR", "Fault", "fault_from_dict",
            "FAULT_TYPES", "FreeSwinging", "Identification", "identify", "identify_nominal", "load_parameters",
            "load_robot", "LockedJoint", "LossOfEffectiveness", "make_split", "MAX_STEP", "Mismatch",
            "MOTION_CHANGE", "Noise", "nominal_model", "nominal_robot", "PerRun", "PID", "Plant", "Quintic",

@@ -41,9 +41,10 @@ from pathlib import Path
 import torch
 
 from fdi import robots
+from fdi.errors import ConfigError
 from fdi.sim.control import random_motions
 from fdi.sim.plant import COULOMB_VELOCITY, default_substeps
-from fdi.sim.splits import ConfigError, load_robot, plain
+from fdi.sim.splits import load_robot, plain
 
 log = logging.getLogger(__name__)
 

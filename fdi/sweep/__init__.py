@@ -22,7 +22,6 @@ when a sweep ends.
 The package imports no torch: the Hydra callback is instantiated on every start of the app.
 """
 
-from fdi.errors import ConfigError
 from fdi.sweep.callback import SweepSummary
 from fdi.sweep.jobs import (ERROR_FILE, FAILURE_MODES, JOB_FILE, RESUME_KEY, available_cpus, check_failure_mode,
                             finished_metrics, job_log_dir, job_threads, new_directory, record_failure,
@@ -30,9 +29,7 @@ from fdi.sweep.jobs import (ERROR_FILE, FAILURE_MODES, JOB_FILE, RESUME_KEY, ava
 from fdi.sweep.objective import OBJECTIVE_TERMS, check_objective, objective, objective_term
 from fdi.sweep.summary import SUMMARY_PREFIX, collect, summarize
 
-SweepConfigError = ConfigError  # the name of earlier versions
-
-__all__ = ["ConfigError", "ERROR_FILE", "FAILURE_MODES", "JOB_FILE", "OBJECTIVE_TERMS", "RESUME_KEY", "SUMMARY_PREFIX",
-           "SweepConfigError", "SweepSummary", "available_cpus", "check_failure_mode", "check_objective", "collect",
+__all__ = ["ERROR_FILE", "FAILURE_MODES", "JOB_FILE", "OBJECTIVE_TERMS", "RESUME_KEY", "SUMMARY_PREFIX",
+           "SweepSummary", "available_cpus", "check_failure_mode", "check_objective", "collect",
            "finished_metrics", "job_log_dir", "job_threads", "new_directory", "objective", "objective_term",
            "record_failure", "register_resolvers", "summarize"]

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import torch
 
 from fdi.detect.detector import Detector
-from fdi.residuals import ResidualMLP
+from fdi.residuals import MLPResidual, ResidualMLP
 from fdi.rbf import RBFN, fit
 
 
@@ -76,12 +76,12 @@ def synthetic_detector(*, dof: int = 3, joints: Sequence[int] = (0, 2), hidden: 
     the classes (default fault1, fault2, ...), `joint_names` the columns (default: none stored)."""
     if n_faults > 2 * len(joints):
         raise ValueError(f"synthetic_detector: at most {2 * len(joints)} faults for {len(joints)} joints")
-    mlp = synthetic_mlp(len(joints), hidden, seed, mlp_dtype)
+    residual = MLPResidual(list(joints), synthetic_mlp(len(joints), hidden, seed, mlp_dtype))
     n = len(joints)
     feature_scale = torch.tensor([noise] * n + [0.3] * n, dtype=torch.float64)
     radii = torch.tensor([2.0] * n + [10.0] * n, dtype=torch.float64)
     faults = list(faults) if faults is not None else [f"fault{k}" for k in range(1, n_faults + 1)]
-    unfitted = Detector(mlp, RBFN(radii, n_faults), feature_scale, robot=robot, dof=dof, joints=joints,
+    unfitted = Detector(residual, RBFN(radii, n_faults), feature_scale, robot=robot, dof=dof, joints=joints,
                         dt=dt, faults=faults, n_consecutive=n_consecutive)
     classes = [c for c in range(n_faults + 1) for _ in range(training_runs)]
     runs = synthetic_recording(unfitted, classes, samples, noise=noise, offset=offset, seed=seed + 1)
@@ -91,5 +91,5 @@ def synthetic_detector(*, dof: int = 3, joints: Sequence[int] = (0, 2), hidden: 
     g = torch.Generator().manual_seed(seed)
     centers = X[torch.randperm(len(X), generator=g)[:n_centers]]
     rbfn = fit(X, Y, radii, method="grr", centers=centers)
-    return Detector(mlp, rbfn, feature_scale, robot=robot, dof=dof, joints=joints, dt=dt, faults=faults,
+    return Detector(residual, rbfn, feature_scale, robot=robot, dof=dof, joints=joints, dt=dt, faults=faults,
                     n_consecutive=n_consecutive, joint_names=joint_names)

@@ -9,6 +9,7 @@ from fdi.detect.metrics import run_metrics
 from fdi.detect.rule import NOT_ASSESSED, decide
 from fdi.testing.synthetic import synthetic_detector, synthetic_mlp, synthetic_recording
 from fdi.rbf import RBFN
+from fdi.residuals import MLPResidual
 from tests.tolerances import ROUNDING, assert_clear_of_threshold
 
 TWOLINK_JOINTS = ["shoulder", "elbow"]  # the bundled two-link arm's joint names
@@ -48,8 +49,8 @@ def test_folding_other_mlp_and_rbfn_shapes(hidden, activation, increment, basis)
                 centers=torch.randn(7, 4, generator=g, dtype=torch.float64),
                 weights=torch.randn(7, 2, generator=g, dtype=torch.float64),
                 offset=torch.tensor([0.1, -0.2], dtype=torch.float64))
-    d = Detector(mlp, rbfn, torch.tensor([0.1, 0.2, 0.3, 0.4]), robot="custom", dof=2, joints=[1, 0],
-                 dt=0.01, faults=["a", "b"], n_consecutive=2)
+    d = Detector(MLPResidual([1, 0], mlp), rbfn, torch.tensor([0.1, 0.2, 0.3, 0.4]), robot="custom", dof=2,
+                 joints=[1, 0], dt=0.01, faults=["a", "b"], n_consecutive=2)
     q, qd, tau = (torch.randn(3, 20, 2, generator=g, dtype=torch.float64) for _ in range(3))
     f = d.features(q, qd, tau)
     torch.testing.assert_close(f, reference_features(d, q, qd, tau), rtol=0, atol=ROUNDING)
@@ -141,7 +142,7 @@ def test_overflowing_scores_are_not_assessed():
     mlp = synthetic_mlp(1, 3, dtype=torch.float64)
     centers = torch.tensor([[1.0, 1.0], [-1.0, 3.0]], dtype=torch.float64)
     rbfn = RBFN(torch.ones(2, dtype=torch.float64), 1, centers=centers, weights=torch.ones(2, 1, dtype=torch.float64))
-    d = Detector(mlp, rbfn, torch.ones(2), robot="custom", dof=1, joints=[0], dt=0.1, faults=["f"], n_consecutive=1)
+    d = Detector(MLPResidual([0], mlp), rbfn, torch.ones(2), robot="custom", dof=1, joints=[0], dt=0.1, faults=["f"], n_consecutive=1)
     # finite samples: pattern 0's residual 1e308 − (−1e308) overflows to inf, so its scores are NaN
     qd = torch.tensor([[-1e308], [1e308], [0.0], [0.0]], dtype=torch.float64)
     zeros = torch.zeros(4, 1, dtype=torch.float64)
@@ -203,7 +204,7 @@ def test_joint_order_is_checked_against_the_detector():
 
 
 def test_constructor_refuses_inconsistent_detectors(detector):
-    args = (detector.mlp, detector.rbfn, detector.feature_scale)
+    args = (detector.residual, detector.rbfn, detector.feature_scale)
     kw = dict(robot="synthetic", dof=3, joints=[0, 2], dt=0.01, faults=["a", "b"], n_consecutive=3)
     Detector(*args, **kw)
     for change, message in [(dict(dt=0.0), r"dt: expected a finite number > 0 \(s, the sample period\)"),
@@ -218,7 +219,7 @@ def test_constructor_refuses_inconsistent_detectors(detector):
         with pytest.raises(ValueError, match=message):
             Detector(*args, **{**kw, **change})
     with pytest.raises(ValueError, match="feature_scale must be 4 finite values > 0"):
-        Detector(detector.mlp, detector.rbfn, torch.tensor([1.0, 0.0, 1.0, 1.0]), **kw)
+        Detector(detector.residual, detector.rbfn, torch.tensor([1.0, 0.0, 1.0, 1.0]), **kw)
 
 
 def test_save_load_round_trip_gives_identical_outputs(detector, recording, tmp_path):

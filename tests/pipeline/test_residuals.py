@@ -6,6 +6,7 @@ import json
 import pytest
 from fdi import Detector, pipeline
 from fdi.detect.metrics import run_metrics
+from fdi.errors import ConfigError
 from fdi.sim import make_split
 from tests.pipeline.test_train import config
 
@@ -29,6 +30,6 @@ def test_bad_residual_settings_are_config_errors(tmp_path):
                                (["residual=model", "residual.feature_scale=minmax"], "residual.feature_scale"),
                                (["residual=model", "residual.radii=[1.0]"], "residual.radii"),
                                (["residual.kind=kalman"], "residual.kind: 'kalman' is not one of")]:
-        with pytest.raises(pipeline.ConfigError, match=message):
+        with pytest.raises(ConfigError, match=message):
             pipeline.run(config("twolink", tmp_path / "cache", *overrides), tmp_path / "bad")
     assert not (tmp_path / "bad" / "metrics.json").exists()

@@ -8,6 +8,7 @@ from omegaconf import OmegaConf
 
 from fdi import Detector, pipeline
 from fdi.detect.metrics import operation_metrics
+from fdi.errors import ConfigError
 from fdi.sim import make_split
 from tests.pipeline.test_train import ROOT, TINY
 
@@ -60,5 +61,5 @@ def test_thresholds_are_calibrated_on_validation_and_recorded(robust):
 def test_bad_calibration_and_evaluation_settings_are_config_errors(override, message):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = OmegaConf.to_container(compose("train", overrides=["experiment=robust_twolink", override]), resolve=True)
-    with pytest.raises(pipeline.ConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         pipeline.check_config(cfg)

@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 
 from fdi import Detector, pipeline
 from fdi.detect.metrics import run_metrics
+from fdi.errors import ConfigError
 from fdi.sim import make_split
 
 ROOT = Path(__file__).parents[2]
@@ -157,14 +158,14 @@ def test_an_unfinished_run_directory_is_reused_cleanly(finished, tmp_path):
 ])
 def test_out_of_range_config_is_refused_before_any_work(tmp_path, override, message):
     cfg = config("twolink", tmp_path / "cache", override)
-    with pytest.raises(pipeline.ConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         pipeline.run(cfg, tmp_path / "run")
     assert not (tmp_path / "run").exists() and not (tmp_path / "cache").exists()
 
 
 def test_more_centres_than_patterns_is_a_config_error(cache, tmp_path):
     cfg = config("twolink", cache, "rbf=fs", "rbf.max_centers=100000")
-    with pytest.raises(pipeline.ConfigError, match=r"rbf \(fs\): max_centers: 100000 exceeds the number of patterns"):
+    with pytest.raises(ConfigError, match=r"rbf \(fs\): max_centers: 100000 exceeds the number of patterns"):
         pipeline.run(cfg, tmp_path / "run")
     assert not (tmp_path / "run" / "metrics.json").exists()
 

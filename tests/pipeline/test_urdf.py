@@ -10,6 +10,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from fdi import Detector, pipeline
+from fdi.errors import ConfigError
 from fdi.sim import make_split
 from fdi.sweep import register_resolvers
 from tests.pipeline.test_robust import TINY_SCENARIO
@@ -56,9 +57,9 @@ def test_urdf_without_path_and_bad_radii_are_refused(tmp_path):
         OmegaConf.to_container(cfg, resolve=True)
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(arm_urdf())
-    with pytest.raises(pipeline.ConfigError, match=r"rbf.auto_radius: expected a finite number > 0, got 0"):
+    with pytest.raises(ConfigError, match=r"rbf.auto_radius: expected a finite number > 0, got 0"):
         pipeline.run(config(urdf, tmp_path / "cache", "rbf.auto_radius=0"), tmp_path / "run")
-    with pytest.raises(pipeline.ConfigError, match=r"rbf.radii: expected 6 values .* or 'auto', got 'car'"):
+    with pytest.raises(ConfigError, match=r"rbf.radii: expected 6 values .* or 'auto', got 'car'"):
         pipeline.run(config(urdf, tmp_path / "cache", "robot.fdi.radii=car"), tmp_path / "run")
     assert not (tmp_path / "run").exists()
 

@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from fdi import sim
-from fdi.sim import ConfigError, load_robot
+from fdi.errors import ConfigError
+from fdi.sim import load_robot
 from fdi.sim.control import random_motions
 from fdi.sim.derive import POSES, TORQUE_FACTOR, experiment_config, robot_config
 from tests.sim.urdf_arm import arm_urdf

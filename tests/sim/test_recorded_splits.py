@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from fdi import sim
-from fdi.sim.splits import ConfigError, plain
+from fdi.errors import ConfigError
+from fdi.sim.splits import plain
 from tests.sim.test_splits import compose
 
 SMALL = ["robot.data.mlp.trajectories=3", "robot.data.mlp.window=30", "robot.data.rbf_train.trajectories=1",

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from fdi import robots, sim
-from fdi.sim.splits import ConfigError, plain
+from fdi.errors import ConfigError
+from fdi.sim.splits import plain
 from tests.sim.test_splits import compose
 from tests.tolerances import ROUNDING
 

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from fdi import sim
-from fdi.sim.splits import ConfigError, plain
+from fdi.errors import ConfigError
+from fdi.sim.splits import plain
 from tests.tolerances import ROUNDING
 
 CONF = Path(__file__).parents[2] / "conf"

@@ -11,7 +11,7 @@ import threading
 import pytest
 from omegaconf import OmegaConf
 
-from fdi import pipeline, sim, sweep
+from fdi import pipeline, sweep
 from fdi.errors import ConfigError
 from tests.sweep.conftest import ROOT, TINY, compose
 
@@ -40,7 +40,7 @@ def test_default_objective_of_the_app_config():
     (None, "objective: expected a mapping"),
 ])
 def test_a_bad_objective_is_named(weights, message):
-    with pytest.raises(sweep.ConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         sweep.check_objective(weights)
 
 
@@ -60,7 +60,7 @@ def test_threads_per_job_follow_the_launcher(threads, launcher, cpus, expected):
 
 @pytest.mark.parametrize("threads", [0, -1, "two", True, 1.5])
 def test_bad_threads_are_named(threads):
-    with pytest.raises(sweep.ConfigError, match="threads: expected an int >= 1"):
+    with pytest.raises(ConfigError, match="threads: expected an int >= 1"):
         sweep.job_threads(threads, {})
 
 
@@ -88,11 +88,6 @@ def test_importing_the_sweep_package_registers_nothing_and_needs_no_torch():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
                          capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False", "True"]
-
-
-def test_the_config_error_of_earlier_names_is_one_class():
-    assert pipeline.ConfigError is sim.ConfigError is sweep.SweepConfigError is sweep.ConfigError is ConfigError
-    assert issubclass(ConfigError, ValueError)
 
 
 def test_the_sweep_dir_resolver_is_evaluated_once_per_config(tmp_path):
@@ -123,7 +118,7 @@ def plain(*overrides):
     ("+rbf.sigma=1", r"unknown option\(s\) \['sigma'\]"),
 ])
 def test_bad_som_values_fail_before_any_training(override, message):
-    with pytest.raises(pipeline.ConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         pipeline.check_config(plain(override))
 
 
@@ -133,12 +128,12 @@ def test_bad_som_values_fail_before_any_training(override, message):
     ("rbf.max_centers=many", "rbf.max_centers: expected an int >= 0, got 'many'"),
 ])
 def test_bad_forward_selection_values_are_named(override, message):
-    with pytest.raises(pipeline.ConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         pipeline.check_config(plain("rbf=fs", override))
 
 
 def test_threshold_rho_must_be_a_fraction():
-    with pytest.raises(pipeline.ConfigError, match=r"rbf.rho: expected a fraction in \[0, 1\), got 2.0"):
+    with pytest.raises(ConfigError, match=r"rbf.rho: expected a fraction in \[0, 1\), got 2.0"):
         pipeline.check_config(plain("rbf=fs", "rbf.criterion=threshold", "rbf.rho=2"))
     pipeline.check_config(plain("rbf=fs", "rbf.criterion=threshold", "rbf.rho=0.05"))
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from fdi import sweep
+from fdi.errors import ConfigError
 from tests.sweep.conftest import ROOT
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -52,7 +53,7 @@ def sweep_dir(tmp_path):
         write(job_dir / "config.json", {"objective": WEIGHTS})
         write(job_dir / "metrics.json", metrics(far, missed, delay, sse))
     job_dir, overrides = job_files(root, 5, "2", "3")
-    sweep.record_failure(job_dir, sweep.ConfigError("rbf.alpha0: expected a finite number > 0, got 'abc'"),
+    sweep.record_failure(job_dir, ConfigError("rbf.alpha0: expected a finite number > 0, got 'abc'"),
                          overrides)
     job_files(root, 6, "2", "4")
     (root / "tensorboard" / "0").mkdir(parents=True)  # not a job
@@ -114,7 +115,7 @@ def test_a_finished_job_is_found_again_by_its_overrides(sweep_dir):
     found = sweep.finished_metrics(job_dir, [*reversed(overrides), "resume=true"])  # order and resume aside
     assert found == json.loads((job_dir / "metrics.json").read_text())
     assert sweep.finished_metrics(sweep_dir / "5", ["+robot=twolink", "rbf.radius_scale=2", "seed=3"]) is None
-    with pytest.raises(sweep.ConfigError, match=r"resume: .*0 holds a job that finished with other overrides "
+    with pytest.raises(ConfigError, match=r"resume: .*0 holds a job that finished with other overrides "
                                                 r"\(differing: rbf.radius_scale, seed\)"):
         sweep.finished_metrics(job_dir, ["+robot=twolink", "rbf.radius_scale=2", "seed=3"])
 
