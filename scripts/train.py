@@ -7,8 +7,9 @@
 Writes config.json, metrics.json, detector.pt, figures/ and a TensorBoard log into the run
 directory (outputs/runs/<robot>_<method>/<time>/); metrics.json, written last, marks the run
 finished. A bad config or a directory that already holds a finished run gets a one-line message
-and exit code 2. A directory without metrics.json (the process was killed) is reused: what the
-unfinished run left there is removed first. Ctrl-C stops a run (or a sweep) at any stage with a
+and exit code 2, and leaves no trace: no new run directory, no line in the finished run's log. A
+directory without metrics.json (the process was killed) is reused: what the unfinished run left
+there is removed first. Ctrl-C stops a run (or a sweep) at any stage with a
 one-line message and exit code 130, leaving no metrics.json.
 
 In a multirun (-m) every job runs into <sweep dir>/<job num>/ and returns the configured
@@ -25,6 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+import shutil
 import signal
 import sys
 import threading
@@ -82,6 +84,25 @@ def job_config(cfg: DictConfig) -> dict:
     return plain
 
 
+def holds_only_an_empty_log(run_dir: Path) -> bool:
+    """Whether `run_dir` holds nothing but Hydra's empty job log, i.e. Hydra made it for this job."""
+    files = list(run_dir.iterdir()) if run_dir.is_dir() else []
+    return all(f.is_file() and f.suffix == ".log" and f.stat().st_size == 0 for f in files)
+
+
+def leave_run_dir(run_dir: Path, *, remove: bool) -> None:
+    """Stop filing log records in `run_dir` (Hydra's job log there), so that a refused run leaves a
+    finished run's log as it was; with `remove`, delete the directory, which this job made and which
+    holds no result."""
+    root = logging.getLogger()
+    for handler in [h for h in root.handlers if isinstance(h, logging.FileHandler)]:
+        if Path(handler.baseFilename).resolve().parent == run_dir.resolve():
+            root.removeHandler(handler)
+            handler.close()
+    if remove:
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
@@ -112,6 +133,7 @@ def main(cfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
     run_dir = hydra_cfg.runtime.output_dir
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    new_dir = holds_only_an_empty_log(Path(run_dir))
     try:
         with interrupts_raised():
             pipeline.check_robot(cfg)  # before job_config resolves interpolations that need the robot
@@ -135,6 +157,7 @@ def main(cfg: DictConfig) -> float:
         if not multirun:
             if not clear:
                 raise
+            leave_run_dir(Path(run_dir), remove=new_dir)  # a run directory is written once, by a run
             log.error("%s", err)
             sys.exit(2)
         if clear:

@@ -186,6 +186,14 @@ def test_app_without_a_robot_says_how_to_choose(tmp_path):
     out = app(f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
     assert out.returncode == 2
     assert "no robot chosen: add +robot=twolink or +robot=puma560" in out.stderr + out.stdout
+    assert not (tmp_path / "run").exists()  # no directory holding only train.log
+
+
+def test_app_refusing_a_config_after_claiming_its_directory_leaves_none(cache, tmp_path):
+    out = app("+robot=twolink", *TINY["twolink"], f"cache_dir={cache}", "trainer.enable_progress_bar=false",
+              "rbf=fs", "rbf.max_centers=100000", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert out.returncode == 2 and "max_centers: 100000 exceeds the number of patterns" in out.stderr + out.stdout
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.parametrize("option, choices", [("rbf=kmeans", "fs, grr, lrr, som"),
@@ -203,6 +211,8 @@ def test_app_runs_and_never_overwrites(cache, tmp_path):
     first = app(*args, cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
     metrics = (tmp_path / "run" / "metrics.json").read_bytes()
+    log = (tmp_path / "run" / "train.log").read_bytes()
     second = app(*args, cwd=tmp_path)
     assert second.returncode == 2 and "already holds a finished run" in second.stderr + second.stdout
+    assert (tmp_path / "run" / "train.log").read_bytes() == log  # the refusal is not filed in the run's log
     assert (tmp_path / "run" / "metrics.json").read_bytes() == metrics
