@@ -1,7 +1,8 @@
 """All-or-nothing file writes: the data goes to a temporary file in the target's directory, which is
 then renamed into place, so a failure leaves the previous file (or none), never part of one. The
 temporary name is unique per call, so processes writing the same file at once each rename a complete
-file of their own: the last rename wins and a reader sees one whole file or another.
+file of their own: the last rename wins and a reader sees one whole file or another. The file gets
+the mode `open` would give it (0666 less the umask), not the temporary file's private 0600.
 
 Cache entries are read by `read_cache_entry`: one that cannot be used is reported and recomputed."""
 
@@ -26,6 +27,7 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -35,6 +37,13 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's umask (reading it means setting it: it is set back at once)."""
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
 
 
 def write_json(path: str | os.PathLike, data: Mapping) -> Path:

@@ -37,6 +37,16 @@ def test_two_writers_of_one_file_each_rename_a_whole_file_of_their_own(tmp_path,
     assert os.listdir(tmp_path) == ["entry.pt"]
 
 
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640), (0o002, 0o664)])
+def test_a_written_file_has_the_mode_the_umask_gives(tmp_path, umask, mode):
+    previous = os.umask(umask)
+    try:
+        path = write_atomic(tmp_path / "metrics.json", b"{}")
+    finally:
+        os.umask(previous)
+    assert path.stat().st_mode & 0o777 == mode and path.read_bytes() == b"{}"
+
+
 def test_a_missing_entry_is_none_without_a_warning_and_a_bad_one_warns_once(tmp_path, recwarn):
     assert read_cache_entry(tmp_path / "none.pt", lambda path: path.read_bytes()) is None
     assert len(recwarn) == 0
