@@ -21,6 +21,12 @@ CONFIG_FILE, METRICS_FILE = "config.json", "metrics.json"
 Entry = TypeVar("Entry")
 
 
+def user_cache_dir() -> Path:
+    """fdi's cache outside any checkout: `FDI_CACHE_DIR`, else `$XDG_CACHE_HOME/fdi` (~/.cache/fdi)."""
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(os.environ.get("FDI_CACHE_DIR") or Path(base) / "fdi").expanduser()
+
+
 def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` (creating its directory) by a temporary file and an atomic rename."""
     path = Path(path)

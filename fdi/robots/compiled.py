@@ -9,6 +9,7 @@ own, so the result is the same, bit for bit, whatever the number of threads.
 
 from __future__ import annotations
 
+import os
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -63,6 +64,8 @@ def kernels():
     global _kernels
     if _kernels is None:
         try:
+            from fdi.files import user_cache_dir  # numba reads its cache directory when imported:
+            os.environ.setdefault("NUMBA_CACHE_DIR", str(user_cache_dir() / "numba"))  # not in the checkout
             from fdi.robots import kernels as module
             _kernels = module
         except ImportError as err:
