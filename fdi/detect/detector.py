@@ -28,6 +28,7 @@ import io
 import json
 import math
 import os
+import pickle
 import warnings
 import zipfile
 from collections.abc import Sequence
@@ -343,8 +344,16 @@ class Detector(nn.Module):
         if _is_export(path):
             raise ValueError(f"{path}: an exported monitor program (Detector.export), not a detector "
                              "file; load it with torch.jit.load")
+        if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; its directory comes last
+            with open(path, "rb") as f:
+                truncated = f.read(4) == b"PK\x03\x04"  # the start of an archive without its end
+            raise ValueError(f"{path}: not a detector file: "
+                             f"{'truncated (a torch archive cut short)' if truncated else 'not a torch archive'}")
         try:
             data = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:  # torch's message would advise weights_only=False
+            raise ValueError(f"{path}: not a detector file: it holds Python objects, where a detector "
+                             "file holds tensors and plain data only") from None
         except Exception as err:
             raise ValueError(f"{path}: cannot read as a detector file ({type(err).__name__}: "
                              f"{str(err).splitlines()[0] if str(err) else ''})") from err

@@ -133,7 +133,7 @@ def test_bad_inputs_exit_2_with_a_message(files, tmp_path, capsys):
         assert message in capsys.readouterr().err
     (tmp_path / "junk.pt").write_bytes(b"junk")
     assert detect_script.main([str(tmp_path / "junk.pt"), str(files["npz"]), "--out", str(tmp_path / "o")]) == 2
-    assert "cannot read as a detector file" in capsys.readouterr().err
+    assert "junk.pt: not a detector file: not a torch archive" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

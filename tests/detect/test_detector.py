@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -241,13 +242,19 @@ def test_load_refuses_missing_corrupt_and_foreign_files(detector, tmp_path):
         Detector.load(tmp_path / "none.pt")
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a torch file at all")
-    with pytest.raises(ValueError, match="junk.pt: cannot read as a detector file"):
+    with pytest.raises(ValueError, match="junk.pt: not a detector file: not a torch archive"):
         Detector.load(junk)
     good = detector.save(tmp_path / "good.pt")
     truncated = tmp_path / "truncated.pt"
-    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
-    with pytest.raises(ValueError, match="truncated.pt: cannot read as a detector file"):
-        Detector.load(truncated)
+    for size in (10, good.stat().st_size // 2, good.stat().st_size - 1):
+        truncated.write_bytes(good.read_bytes()[:size])
+        with pytest.raises(ValueError, match=r"truncated.pt: not a detector file: truncated \(a torch archive"):
+            Detector.load(truncated)
+    objects = tmp_path / "objects.pt"
+    torch.save({"format": "fdi-detector", "path": Path("x")}, objects)  # a class weights_only refuses
+    with pytest.raises(ValueError, match="objects.pt: not a detector file: it holds Python objects") as err:
+        Detector.load(objects)
+    assert "weights_only" not in str(err.value)
     cases = {
         "foreign": ({"weights": torch.zeros(3)}, "not an fdi detector file"),
         "newer": ({**detector.to_dict(), "version": 3}, "format version 3; this fdi reads versions 1, 2"),
