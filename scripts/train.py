@@ -173,8 +173,9 @@ def main(cfg: DictConfig) -> float:
                  "outside the catalogue detected %s/%d", m["split"], m["false_alarm_runs"], m["runs"], m["missed_any"],
                  m["catalogue_runs"], m["misisolated"], m["delay_median_samples"], m["unknown_detected"],
                  m["unknown_runs"])
-    log.info("false alarms %d/%d, missed %d, misisolated %d, mean delay %s samples; results in %s",
-             metrics["false_alarms"], metrics["test_runs"], metrics["missed"], metrics["misisolated"],
+    runs = metrics["test_runs"]  # the paper's rates are shares of all test runs
+    log.info("false alarms %d/%d, missed %d/%d, misisolated %d/%d, mean delay %s samples; results in %s",
+             metrics["false_alarms"], runs, metrics["missed"], runs, metrics["misisolated"], runs,
              metrics["mean_delay_samples"], run_dir)
     return sweep.objective(metrics, weights)
 

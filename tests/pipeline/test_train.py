@@ -211,6 +211,10 @@ def test_app_runs_and_never_overwrites(cache, tmp_path):
     first = app(*args, cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
     metrics = (tmp_path / "run" / "metrics.json").read_bytes()
+    m = json.loads(metrics)
+    runs = m["test_runs"]
+    assert (f"false alarms {m['false_alarms']}/{runs}, missed {m['missed']}/{runs}, "
+            f"misisolated {m['misisolated']}/{runs}, mean delay") in first.stdout + first.stderr
     log = (tmp_path / "run" / "train.log").read_bytes()
     second = app(*args, cwd=tmp_path)
     assert second.returncode == 2 and "already holds a finished run" in second.stderr + second.stdout
