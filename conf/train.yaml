@@ -15,6 +15,9 @@ defaults:
   - experiment: null
   - hparams_search: null
 
+# The run directory's name (outputs/runs/<run_name>/<time>/): <robot>_<method>, as the paper runs;
+# the other experiment presets set their own, so that their runs never mix with the paper's.
+run_name: ${oc.select:robot.name,no-robot}_${rbf.method}
 seed: 0            # one seed for the data sets, the MLP's initial weights and the SOM's order
 threads: null      # torch intra-op threads (null: from the launcher, so that parallel jobs share the
                    # cores: joblib's CPUs / n_jobs, submitit's cpus_per_task; else torch's default)

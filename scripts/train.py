@@ -5,12 +5,13 @@
     python scripts/train.py -m +robot=twolink rbf.radius_scale=0.5,1,2 seed=1,2,3
 
 Writes config.json, metrics.json, detector.pt, figures/ and a TensorBoard log into the run
-directory (outputs/runs/<robot>_<method>/<time>/); metrics.json, written last, marks the run
-finished. A bad config or a directory that already holds a finished run gets a one-line message
-and exit code 2, and leaves no trace: no new run directory, no line in the finished run's log. A
-directory without metrics.json (the process was killed) is reused: what the unfinished run left
-there is removed first. Ctrl-C stops a run (or a sweep) at any stage with a
-one-line message and exit code 130, leaving no metrics.json.
+directory (outputs/runs/<run_name>/<time>/: <robot>_<method>, or the name of an experiment preset
+other than the paper's); metrics.json, written last, marks the run finished. A bad config or a
+directory that already holds a finished run gets a one-line message and exit code 2, and leaves no
+trace: no new run directory, no line in the finished run's log. A directory without metrics.json
+(the process was killed) is reused: what the unfinished run left there is removed first. Ctrl-C
+stops a run (or a sweep) at any stage with a one-line message and exit code 130, leaving no
+metrics.json.
 
 In a multirun (-m) every job runs into <sweep dir>/<job num>/ and returns the configured
 `objective` (what a sweeper minimises). A job that fails, for any reason, does not stop the others:

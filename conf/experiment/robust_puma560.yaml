@@ -11,6 +11,8 @@ defaults:
   - override /residual: momentum
   - override /rbf: som
 
+run_name: robust_puma560   # outputs/runs/robust_puma560/<time>/
+
 robot:
   data:
     mlp:                   # the learned generators' fault-free data (residual=mlp|hybrid): whole runs

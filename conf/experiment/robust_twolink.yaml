@@ -11,6 +11,8 @@ defaults:
   - override /residual: momentum
   - override /rbf: som
 
+run_name: robust_twolink   # outputs/runs/robust_twolink/<time>/
+
 robot:
   data:
     mlp:                   # the learned generators' fault-free data (residual=mlp|hybrid): whole runs

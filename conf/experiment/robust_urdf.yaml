@@ -9,6 +9,8 @@ defaults:
   - override /residual: momentum
   - override /rbf: fs
 
+run_name: robust_urdf_${robot.name}   # outputs/runs/robust_urdf_<robot>/<time>/
+
 robot:
   data:
     rbf_train:

@@ -9,6 +9,8 @@ defaults:
   - override /residual: momentum
   - override /rbf: fs
 
+run_name: urdf_momentum_${robot.name}   # outputs/runs/urdf_momentum_<robot>/<time>/
+
 robot:
   noise: {q: 1.0e-6, qd: 1.0e-4}   # variances: σ_q = 1e-3 rad, σ_q̇ = 1e-2 rad/s; without noise the
                                    # fault-free residual's spread, the inputs' unit, is near zero

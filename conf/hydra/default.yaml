@@ -1,7 +1,7 @@
-# Run directories: one per run (the app refuses a directory with a finished run and reuses an
-# unfinished one, e.g. of a killed process).
+# Run directories: one per run, under the run's name (conf/train.yaml's run_name); the app refuses
+# a directory with a finished run and reuses an unfinished one, e.g. of a killed process.
 run:
-  dir: outputs/runs/${oc.select:robot.name,no-robot}_${rbf.method}/${now:%Y-%m-%d_%H-%M-%S}
+  dir: outputs/runs/${run_name}/${now:%Y-%m-%d_%H-%M-%S}
 # A sweep's directory is new (fdi.new_dir adds _2, _3, ... if the second is taken): sweeps started
 # in the same second never mix their jobs. A stopped sweep is resumed in its own directory:
 # hydra.sweep.dir=<sweep dir> resume=true (conf/train.yaml).

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
@@ -166,3 +167,17 @@ def test_launcher_presets_compose_and_set_the_threads(preset, target, cpus):
         assert launcher.cpus_per_task == cpus and sweep.job_threads(None, launcher) == cpus
     else:
         assert sweep.job_threads(None, launcher, cpus=2) == 1   # n_jobs -1 on 2 CPUs: 2 jobs, 1 thread each
+
+
+@pytest.mark.parametrize("overrides, name", [
+    (["+robot=puma560", "rbf=som"], "puma560_som"),
+    (["experiment=paper_twolink", "rbf=fs"], "twolink_fs"),
+    (["experiment=robust_twolink"], "robust_twolink"),
+    (["experiment=robust_puma560"], "robust_puma560"),
+    (["experiment=urdf_momentum", "robot.urdf=arms/ur5.urdf"], "urdf_momentum_ur5"),
+    (["experiment=robust_urdf", "robot.urdf=arms/ur5.urdf"], "robust_urdf_ur5"),
+])
+def test_paper_runs_and_other_presets_have_their_own_run_directories(overrides, name):
+    sweep.register_resolvers()
+    run_dir = Path(compose(*overrides, hydra=True).hydra.run.dir)
+    assert run_dir.parent == Path("outputs/runs") / name
