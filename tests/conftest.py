@@ -1,7 +1,8 @@
 """Suite-wide settings: torch intra-op threads, `FDI_TEST_THREADS` (default 1). The tests' batches
 are small, and on a 2-core machine a second intra-op thread only waits at barriers, most of all
-next to a busy core; run the suite with
-`FDI_TEST_THREADS=2` to check that no result depends on the thread count (docs/testing.md)."""
+next to a busy core; run the suite with `FDI_TEST_THREADS=2` to check that no result depends on the
+thread count (docs/testing.md). The `slow` marker: tests that run the whole pipeline or the app;
+`-m "not slow"` leaves them out."""
 
 import os
 
@@ -21,3 +22,8 @@ torch.set_num_threads(suite_threads())
 
 def pytest_report_header(config) -> str:
     return f"torch threads: {torch.get_num_threads()} (FDI_TEST_THREADS)"
+
+
+def pytest_configure(config) -> None:
+    config.addinivalue_line("markers", "slow: runs the whole pipeline or the app (seconds to minutes each); "
+                                       "-m \"not slow\" leaves these out")

@@ -12,6 +12,8 @@ from fdi import robots
 from tests.pipeline.test_train import config
 from tests.sim.test_recorded_splits import write_csv, write_npz
 
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
+
 
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):

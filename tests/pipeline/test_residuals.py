@@ -10,6 +10,8 @@ from fdi.errors import ConfigError
 from fdi.sim import make_split
 from tests.pipeline.test_train import config
 
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
+
 
 @pytest.mark.parametrize("kind", ["model", "hybrid", "momentum"])
 def test_physics_generators_run_end_to_end(kind, tmp_path):

@@ -12,6 +12,8 @@ from fdi.errors import ConfigError
 from fdi.sim import make_split
 from tests.pipeline.test_train import ROOT, TINY
 
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
+
 SHORT = {"segments": 2, "duration": [0.2, 0.3], "hold": [0.05, 0.1], "max_displacement": 0.8,
          "min_displacement": 0.3}
 TINY_SCENARIO = [f"robot.data.{split}.{key}={value}" for split, n in (("rbf_train", 2), ("scenario_val", 2),

@@ -16,6 +16,8 @@ from fdi.detect.metrics import run_metrics
 from fdi.errors import ConfigError
 from fdi.sim import make_split
 
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
+
 ROOT = Path(__file__).parents[2]
 # A few short runs per data set, early in the motion (the simulation runs up to the window's end),
 # and a short MLP training: seconds, not minutes.

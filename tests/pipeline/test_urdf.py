@@ -17,6 +17,8 @@ from tests.pipeline.test_robust import TINY_SCENARIO
 from tests.pipeline.test_train import ROOT, WINDOWS
 from tests.sim.urdf_arm import arm_urdf
 
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
+
 TINY = ["robot.data.mlp.trajectories=6", "robot.data.rbf_train.trajectories=2", "robot.data.rbf_test.trajectories=2",
         "robot.fdi.mlp_steps=40", "trainer.enable_progress_bar=false", *WINDOWS]
 

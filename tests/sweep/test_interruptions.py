@@ -15,6 +15,8 @@ import pytest
 from fdi import pipeline, sweep
 from tests.sweep.conftest import TINY, run_app, run_in_process, start_app
 
+pytestmark = pytest.mark.slow  # runs the app's sweeps end to end: left out by -m "not slow"
+
 ENDLESS = "robot.fdi.mlp_steps=1000000"  # MLP training that outlasts any test: a signal finds it training
 
 

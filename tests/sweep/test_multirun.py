@@ -14,6 +14,8 @@ import yaml
 from fdi import sweep
 from tests.sweep.conftest import TINY, run_app, run_in_process
 
+pytestmark = pytest.mark.slow  # runs the app's sweeps end to end: left out by -m "not slow"
+
 
 def summary_rows(sweep_dir: Path) -> list[dict]:
     return list(csv.DictReader((sweep_dir / "summary.csv").open()))
