@@ -55,6 +55,7 @@ def run(*args):
                           env=env, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow  # the script in a fresh interpreter
 def test_npz_recording_end_to_end(files, detector):
     out = files["root"] / "npz"
     done = run(files["detector"], files["npz"], "--out", out)

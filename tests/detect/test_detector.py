@@ -280,6 +280,7 @@ def test_load_refuses_missing_corrupt_and_foreign_files(detector, tmp_path):
         Detector.load(exported)
 
 
+@pytest.mark.slow  # fresh interpreters importing fdi
 def test_import_fdi_is_light_and_detector_is_importable_from_it():
     code = ("import sys, fdi; assert 'lightning' not in sys.modules and 'fdi.detect.detector' not in sys.modules; "
             "from fdi import Detector; from fdi.detect import Monitor, Detection; print(Detector.__name__)")

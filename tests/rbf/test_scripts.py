@@ -21,6 +21,7 @@ def run(script: str, *args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow  # the script in a fresh interpreter
 def test_example1_prints_two_units_per_method_and_writes_four_figures(tmp_path):
     done = run("example1.py", "--out", str(tmp_path / "ex1"))
     assert done.returncode == 0, done.stderr
@@ -30,6 +31,7 @@ def test_example1_prints_two_units_per_method_and_writes_four_figures(tmp_path):
     assert all((tmp_path / "ex1" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
 
 
+@pytest.mark.slow  # the script in a fresh interpreter
 def test_uci_script_names_the_missing_data(tmp_path):
     done = run("uci_failures.py", "--data", str(tmp_path))
     assert done.returncode == 1

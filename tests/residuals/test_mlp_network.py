@@ -26,6 +26,7 @@ def train(model: ResidualMLP, x: torch.Tensor, y: torch.Tensor, root, steps: int
     return trainer
 
 
+@pytest.mark.slow  # trains an MLP
 def test_learns_one_step_dynamics_and_reloads_identically(tmp_path):
     x, y = pendulum_patterns(2000, seed=0)
     L.seed_everything(0)

@@ -8,22 +8,28 @@ from pathlib import Path
 
 import pytest
 
+from fdi.robots import compiled
+
 ROOT = Path(__file__).parents[2]
-CODE = "from fdi.robots import compiled; compiled.kernels(); from numba.core import config; print(config.CACHE_DIR)"
 
 
-def numba_cache_dir(**env: str) -> str:
-    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "FDI_CACHE_DIR", "XDG_CACHE_HOME")}
-    out = subprocess.run([sys.executable, "-c", CODE], cwd=ROOT, capture_output=True, text=True, check=True,
-                         env={**base, "PYTHONPATH": str(ROOT), **env})
-    return out.stdout.strip()
+@pytest.mark.slow  # a fresh interpreter importing torch and numba
+def test_numba_caches_the_kernels_under_fdi_cache_dir(tmp_path):
+    code = "from fdi.robots import compiled; compiled.kernels(); from numba.core import config; print(config.CACHE_DIR)"
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True,
+                         env={**env, "PYTHONPATH": str(ROOT), "FDI_CACHE_DIR": str(tmp_path / "fdi")})
+    assert out.stdout.strip() == str(tmp_path / "fdi" / "numba")
 
 
-@pytest.mark.parametrize("env, expected", [
-    ({"FDI_CACHE_DIR": "{tmp}/fdi"}, "{tmp}/fdi/numba"),
-    ({"XDG_CACHE_HOME": "{tmp}/xdg"}, "{tmp}/xdg/fdi/numba"),
-    ({"FDI_CACHE_DIR": "{tmp}/fdi", "NUMBA_CACHE_DIR": "{tmp}/mine"}, "{tmp}/mine"),
-])
-def test_the_kernels_cache_is_in_the_user_cache_unless_numba_cache_dir_is_set(tmp_path, env, expected):
-    env = {k: v.format(tmp=tmp_path) for k, v in env.items()}
-    assert numba_cache_dir(**env) == expected.format(tmp=tmp_path)
+@pytest.mark.parametrize("env, expected", [({"XDG_CACHE_HOME": "xdg"}, "xdg/fdi/numba"),
+                                           ({"FDI_CACHE_DIR": "fdi", "NUMBA_CACHE_DIR": "mine"}, "mine")])
+def test_the_cache_directory_set_before_numba_is_imported(monkeypatch, tmp_path, env, expected):
+    for name in ("NUMBA_CACHE_DIR", "FDI_CACHE_DIR", "XDG_CACHE_HOME"):
+        monkeypatch.setenv(name, "")  # recorded, so that the test's own values are undone
+        monkeypatch.delenv(name)
+    for name, value in env.items():
+        monkeypatch.setenv(name, str(tmp_path / value))
+    monkeypatch.setattr(compiled, "_kernels", None)  # as before the first call in a process
+    assert compiled.kernels() is not None
+    assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / expected)

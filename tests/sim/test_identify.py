@@ -65,6 +65,7 @@ def perturbed():
     return nominal, plant, fit, Transitions.of_runs(held_out.q, held_out.qd, held_out.tau)
 
 
+@pytest.mark.slow  # simulates and identifies a plant
 def test_identification_recovers_the_perturbed_plant(perturbed):
     nominal, plant, fit, held_out = perturbed
     true, found, before = base_parameters(plant), base_parameters(fit.robot), base_parameters(nominal)

@@ -153,6 +153,7 @@ def fill_cache_entry(cache_dir, out, threads, barrier, found):
     cached_twolink(cache_dir, samples=30).save(out)
 
 
+@pytest.mark.slow  # two fresh interpreters simulating
 def test_two_processes_filling_one_entry_agree_and_leave_one_readable_entry(tmp_path):
     import multiprocessing
     context = multiprocessing.get_context("spawn")
