@@ -15,7 +15,7 @@ pytest.importorskip("pinocchio")
 pytest.importorskip("scipy")
 
 DT, SUBSTEPS = 0.01, 4    # the bundled configs' sample period and RK4 substeps
-TOL = 1e-6                # rad: the issue's accuracy bound over 1 s of free motion
+TOL = 1e-6                # rad: the integrator's required accuracy over 1 s of free motion
 
 
 def friction_torque(robot, qd: np.ndarray, velocity: float = 0.05) -> np.ndarray:
