@@ -84,7 +84,8 @@ def test_a_killed_run_is_run_again_into_its_directory(tmp_path, cache_dir):
     assert config["robot"]["fdi"]["mlp_steps"] == 50                 # the new run's config, not the killed one's
     # TensorBoard's events of the new run alone: event files are named ...tfevents.<time>.<host>.<pid>.<n>
     assert not set(killed) & set(events(run_dir)) and len({p.name.split(".")[-2] for p in events(run_dir)}) == 1
-    assert (run_dir / "metrics.json").exists() and (run_dir / "checkpoints" / "mlp.ckpt").exists()
+    # rbf.ckpt: mlp.ckpt is not written when an earlier test of the session has cached this MLP
+    assert (run_dir / "metrics.json").exists() and (run_dir / "checkpoints" / "rbf.ckpt").exists()
     refused = run_app(*args, cwd=tmp_path)                           # finished now: refused
     assert refused.returncode == 2 and "already holds a finished run" in refused.stdout + refused.stderr
 
