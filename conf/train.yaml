@@ -15,6 +15,9 @@ defaults:
   - experiment: null
   - hparams_search: null
 
+# The run directory's name (outputs/runs/<run_name>/<time>/): <robot>_<method>, as the paper runs;
+# the other experiment presets set their own, so that their runs never mix with the paper's.
+run_name: ${oc.select:robot.name,no-robot}_${rbf.method}
 seed: 0            # one seed for the data sets, the MLP's initial weights and the SOM's order
 threads: null      # torch intra-op threads (null: from the launcher, so that parallel jobs share the
                    # cores: joblib's CPUs / n_jobs, submitit's cpus_per_task; else torch's default)
@@ -34,7 +37,7 @@ objective:
   false_alarm_rate: 1.0
   missed_rate: 1.0
   misisolated_rate: 1.0  # a declaration of the wrong fault is as bad as none: without it a search picks
-  delay_fraction: 0.1    # detectors that misisolate (issue 11: 14 of 51 two-link test runs)
+  delay_fraction: 0.1    # detectors that misisolate (one such pick: 14 of 51 two-link test runs)
 # A multirun job that fails writes error.json into its directory, then returns NaN (nan: the basic
 # sweeper runs the other jobs and the summary marks it) or re-raises (raise: what Optuna needs to
 # record a failed trial).

@@ -1,7 +1,8 @@
 """All-or-nothing file writes: the data goes to a temporary file in the target's directory, which is
 then renamed into place, so a failure leaves the previous file (or none), never part of one. The
 temporary name is unique per call, so processes writing the same file at once each rename a complete
-file of their own: the last rename wins and a reader sees one whole file or another.
+file of their own: the last rename wins and a reader sees one whole file or another. The file gets
+the mode `open` would give it (0666 less the umask), not the temporary file's private 0600.
 
 Cache entries are read by `read_cache_entry`: one that cannot be used is reported and recomputed."""
 
@@ -20,12 +21,19 @@ CONFIG_FILE, METRICS_FILE = "config.json", "metrics.json"
 Entry = TypeVar("Entry")
 
 
+def user_cache_dir() -> Path:
+    """fdi's cache outside any checkout: `FDI_CACHE_DIR`, else `$XDG_CACHE_HOME/fdi` (~/.cache/fdi)."""
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(os.environ.get("FDI_CACHE_DIR") or Path(base) / "fdi").expanduser()
+
+
 def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` (creating its directory) by a temporary file and an atomic rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -35,6 +43,13 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's umask (reading it means setting it: it is set back at once)."""
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
 
 
 def write_json(path: str | os.PathLike, data: Mapping) -> Path:

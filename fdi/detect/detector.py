@@ -28,6 +28,7 @@ import io
 import json
 import math
 import os
+import pickle
 import warnings
 import zipfile
 from collections.abc import Sequence
@@ -95,21 +96,18 @@ class Detection:
 class Detector(nn.Module):
     """Residual generator + RBFN + decision rule for one robot, sample period and fault catalogue.
 
-    residual: a `fdi.residuals.ResidualGenerator` (a bare `ResidualMLP` is taken as the paper's
-    `MLPResidual` on `joints`); feature_scale: the RBFN inputs [residual, θ̇] are divided by it;
+    residual: a `fdi.residuals.ResidualGenerator` (the paper's: `MLPResidual`); feature_scale: the RBFN inputs [residual, θ̇] are divided by it;
     spec: a `DetectorSpec`, or its fields as keywords (robot, dof, joints, dt, faults,
     n_consecutive, threshold, joint_names); config: the run's configuration, kept in the file.
     """
 
-    def __init__(self, residual: ResidualGenerator | ResidualMLP, rbfn: RBFN, feature_scale: torch.Tensor,
+    def __init__(self, residual: ResidualGenerator, rbfn: RBFN, feature_scale: torch.Tensor,
                  spec: DetectorSpec | None = None, *, config: dict | None = None, **fields) -> None:
         super().__init__()
         self.spec = spec if spec is not None else DetectorSpec(**fields)
         if spec is not None and fields:
             raise TypeError(f"Detector: give a spec or its fields, not both ({sorted(fields)})")
         n = len(self.spec.joints)
-        if isinstance(residual, ResidualMLP):
-            residual = MLPResidual(self.spec.joints, residual)
         if residual.joints != list(self.spec.joints) or rbfn.n_inputs != 2 * n:
             raise ValueError(f"Detector: {n} monitored joints {list(self.spec.joints)} need a residual generator "
                              f"for those joints and an RBFN with {2 * n} inputs; got joints {residual.joints} "
@@ -346,8 +344,16 @@ class Detector(nn.Module):
         if _is_export(path):
             raise ValueError(f"{path}: an exported monitor program (Detector.export), not a detector "
                              "file; load it with torch.jit.load")
+        if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; its directory comes last
+            with open(path, "rb") as f:
+                truncated = f.read(4) == b"PK\x03\x04"  # the start of an archive without its end
+            raise ValueError(f"{path}: not a detector file: "
+                             f"{'truncated (a torch archive cut short)' if truncated else 'not a torch archive'}")
         try:
             data = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:  # torch's message would advise weights_only=False
+            raise ValueError(f"{path}: not a detector file: it holds Python objects, where a detector "
+                             "file holds tensors and plain data only") from None
         except Exception as err:
             raise ValueError(f"{path}: cannot read as a detector file ({type(err).__name__}: "
                              f"{str(err).splitlines()[0] if str(err) else ''})") from err

@@ -53,6 +53,7 @@ def run(*args, cwd):
                           text=True, timeout=300)
 
 
+@pytest.mark.slow  # the command in a fresh interpreter
 def test_npz_recording_end_to_end(files, detector, tmp_path):
     out = files["root"] / "npz"
     done = run("detect", files["detector"], files["npz"], "--out", out, cwd=tmp_path)
@@ -136,7 +137,7 @@ def test_bad_inputs_exit_2_with_a_message(files, tmp_path, capsys):
         assert message in err and err.count("\n") == 1, err
     (tmp_path / "junk.pt").write_bytes(b"junk")
     assert detect_script.main([str(tmp_path / "junk.pt"), str(files["npz"]), "--out", str(tmp_path / "o")]) == 2
-    assert "cannot read as a detector file" in capsys.readouterr().err
+    assert "junk.pt: not a detector file: not a torch archive" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

@@ -1,4 +1,4 @@
-"""The FDI pipeline end to end on tiny data, through the real Hydra configs (issue 5)."""
+"""The FDI pipeline end to end on tiny data, through the real Hydra configs."""
 
 import json
 import os
@@ -13,7 +13,10 @@ from omegaconf import OmegaConf
 
 from fdi import Detector, pipeline
 from fdi.detect.metrics import run_metrics
+from fdi.errors import ConfigError
 from fdi.sim import make_split
+
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
 
 ROOT = Path(__file__).parents[2]
 # A few short runs per data set, early in the motion (the simulation runs up to the window's end),
@@ -157,14 +160,14 @@ def test_an_unfinished_run_directory_is_reused_cleanly(finished, tmp_path):
 ])
 def test_out_of_range_config_is_refused_before_any_work(tmp_path, override, message):
     cfg = config("twolink", tmp_path / "cache", override)
-    with pytest.raises(pipeline.ConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         pipeline.run(cfg, tmp_path / "run")
     assert not (tmp_path / "run").exists() and not (tmp_path / "cache").exists()
 
 
 def test_more_centres_than_patterns_is_a_config_error(cache, tmp_path):
     cfg = config("twolink", cache, "rbf=fs", "rbf.max_centers=100000")
-    with pytest.raises(pipeline.ConfigError, match=r"rbf \(fs\): max_centers: 100000 exceeds the number of patterns"):
+    with pytest.raises(ConfigError, match=r"rbf \(fs\): max_centers: 100000 exceeds the number of patterns"):
         pipeline.run(cfg, tmp_path / "run")
     assert not (tmp_path / "run" / "metrics.json").exists()
 
@@ -185,6 +188,14 @@ def test_app_without_a_robot_says_how_to_choose(tmp_path):
     out = app(f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
     assert out.returncode == 2
     assert "no robot chosen: add +robot=twolink or +robot=puma560" in out.stderr + out.stdout
+    assert not (tmp_path / "run").exists()  # no directory holding only train.log
+
+
+def test_app_refusing_a_config_after_claiming_its_directory_leaves_none(cache, tmp_path):
+    out = app("+robot=twolink", *TINY["twolink"], f"cache_dir={cache}", "trainer.enable_progress_bar=false",
+              "rbf=fs", "rbf.max_centers=100000", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert out.returncode == 2 and "max_centers: 100000 exceeds the number of patterns" in out.stderr + out.stdout
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.parametrize("option, choices", [("rbf=kmeans", "fs, grr, lrr, som"),
@@ -202,6 +213,12 @@ def test_app_runs_and_never_overwrites(cache, tmp_path):
     first = app(*args, cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
     metrics = (tmp_path / "run" / "metrics.json").read_bytes()
+    m = json.loads(metrics)
+    runs = m["test_runs"]
+    assert (f"false alarms {m['false_alarms']}/{runs}, missed {m['missed']}/{runs}, "
+            f"misisolated {m['misisolated']}/{runs}, mean delay") in first.stdout + first.stderr
+    log = (tmp_path / "run" / "train.log").read_bytes()
     second = app(*args, cwd=tmp_path)
     assert second.returncode == 2 and "already holds a finished run" in second.stderr + second.stdout
+    assert (tmp_path / "run" / "train.log").read_bytes() == log  # the refusal is not filed in the run's log
     assert (tmp_path / "run" / "metrics.json").read_bytes() == metrics

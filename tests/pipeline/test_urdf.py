@@ -1,5 +1,5 @@
 """`+robot=urdf robot.urdf=PATH` end to end on tiny data: derived settings in config.json, radii
-from the data, overrides kept (issue 13); the `urdf_momentum` preset's detector and its file."""
+from the data, overrides kept; the `urdf_momentum` preset's detector and its file."""
 
 import json
 from pathlib import Path
@@ -10,11 +10,14 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from fdi import Detector, pipeline
+from fdi.errors import ConfigError
 from fdi.sim import make_split
 from fdi.sweep import register_resolvers
 from tests.pipeline.test_robust import TINY_SCENARIO
 from tests.pipeline.test_train import ROOT, WINDOWS
 from tests.sim.urdf_arm import arm_urdf
+
+pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
 
 TINY = ["robot.data.mlp.trajectories=6", "robot.data.rbf_train.trajectories=2", "robot.data.rbf_test.trajectories=2",
         "robot.fdi.mlp_steps=40", "trainer.enable_progress_bar=false", *WINDOWS]
@@ -56,9 +59,9 @@ def test_urdf_without_path_and_bad_radii_are_refused(tmp_path):
         OmegaConf.to_container(cfg, resolve=True)
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(arm_urdf())
-    with pytest.raises(pipeline.ConfigError, match=r"rbf.auto_radius: expected a finite number > 0, got 0"):
+    with pytest.raises(ConfigError, match=r"rbf.auto_radius: expected a finite number > 0, got 0"):
         pipeline.run(config(urdf, tmp_path / "cache", "rbf.auto_radius=0"), tmp_path / "run")
-    with pytest.raises(pipeline.ConfigError, match=r"rbf.radii: expected 6 values .* or 'auto', got 'car'"):
+    with pytest.raises(ConfigError, match=r"rbf.radii: expected 6 values .* or 'auto', got 'car'"):
         pipeline.run(config(urdf, tmp_path / "cache", "robot.fdi.radii=car"), tmp_path / "run")
     assert not (tmp_path / "run").exists()
 
