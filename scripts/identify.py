@@ -4,10 +4,13 @@
 
 RECORDING: a `.npz`, `.csv` or `fdi.sim.Runs` file (layouts: fdi/sim/recording.py); intervals with
 a non-zero label are left out. The robot: a bundled name or a URDF path (its parameter file beside
-it), the starting point and the structure of the fit. The output (written atomically, refused if it
-exists unless --overwrite) is what a robot config's `nominal.parameters` reads; the one-step
-velocity and torque errors before and after are printed and stored in it (docs/identification.md).
-Exit status 2 with a message on bad input.
+it), the starting point and the structure of the fit. The fit is checked on held-out recorded runs
+(a quarter of them, drawn with --seed; one run: a block of its time) and refused where it predicts
+worse than the URDF's model (docs/identification.md). The output (written atomically, refused if it
+exists unless --overwrite) is what a robot config's `nominal.parameters` reads: the identified
+parameters, or the URDF's after a refusal; the one-step velocity and torque errors of both models
+on the fit and held-out parts are printed and stored in it. Exit status 2 with a message on bad
+input.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"Coulomb friction smoothing, rad/s (default {COULOMB_VELOCITY})")
     parser.add_argument("--iterations", type=int, default=200, help="L-BFGS iterations at most (default 200)")
     parser.add_argument("--prior", type=float, default=1e-6, help="ridge weight towards the URDF's parameters")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the held-out runs' draw (default 0)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
@@ -50,16 +54,19 @@ def main(argv: list[str] | None = None) -> int:
         data = Transitions.of_runs([r.q for r in runs], [r.qd for r in runs], [r.tau for r in runs],
                                    [r.labels for r in runs])
         fit = identify(robot, data, args.dt, substeps=args.substeps, coulomb_velocity=args.coulomb_velocity,
-                       iterations=args.iterations, prior=args.prior)
+                       iterations=args.iterations, prior=args.prior, seed=args.seed)
     except (OSError, ValueError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     save_parameters(out, fit, recording=str(args.recording), settings=vars(args) | {
         "recording": str(args.recording), "out": str(out)})
-    print(f"{len(data)} fault-free intervals, {fit.iterations} iterations, loss {fit.loss[0]:.4g} -> {fit.loss[1]:.4g}")
-    for name, before, after in (("one-step velocity rms (rad/s)", fit.before.velocity, fit.after.velocity),
-                                ("torque rms (N m)", fit.before.torque, fit.after.torque)):
-        print(f"{name}: before {[round(v, 6) for v in before]}, after {[round(v, 6) for v in after]}")
+    print(f"{len(data)} fault-free intervals ({fit.held_out}), {fit.iterations} iterations, "
+          f"loss {fit.loss[0]:.4g} -> {fit.loss[1]:.4g}")
+    for part, before, after in (("fit", fit.before, fit.after), ("held-out", fit.heldout_before, fit.heldout_after)):
+        for name, x, y in (("one-step velocity rms (rad/s)", before.velocity, after.velocity),
+                           ("torque rms (N m)", before.torque, after.torque)):
+            print(f"{part} {name}: nominal {[round(v, 6) for v in x]}, identified {[round(v, 6) for v in y]}")
+    print("identified model accepted" if fit.accepted else f"refused, the nominal model is written: {fit.reason}")
     if fit.projected:
         print(f"note: nominal inertia of {fit.projected} was not physically consistent; started from the nearest")
     print(f"wrote {out}")

@@ -2,8 +2,11 @@
 `fdi.robots`: `identify`, and the identified parameters' file (`save_parameters`, `load_parameters`).
 
 Fitted: every body's inertial parameters (mass, centre of mass, inertia), each joint's armature,
-viscous and Coulomb friction. Each body is held as its log-Cholesky parameters θ (Rucker & Wensing
-2022, "Smooth parameterization of rigid-body inertia"; pinocchio's `LogCholeskyParameters` order):
+viscous friction and Coulomb friction per direction (the tanh law's levels T⁺, T⁻); the tanh
+smoothing velocity stays the config's `coulomb_velocity` (one number per robot, as `fdi.sim.Plant`
+takes it; a fitted one would drive the stiff law towards the RK4 step's stability limit). Each
+body is held as its log-Cholesky parameters θ (Rucker & Wensing 2022, "Smooth parameterization of
+rigid-body inertia"; pinocchio's `LogCholeskyParameters` order):
 
     θ = (α, d1, d2, d3, s12, s23, s13, t1, t2, t3),
     U = e^α [[e^d1, s12, s13, t1], [0, e^d2, s23, t2], [0, 0, e^d3, t3], [0, 0, 0, 1]],
@@ -25,10 +28,17 @@ model class (with the right parameters the error of a noise-free simulation is z
 finite-difference torque error is not), and it is the residual the model-based residual generator
 computes. Both errors are reported (`Errors`). Optimiser: full-batch L-BFGS with a strong-Wolfe
 line search on the standardised parameters.
+
+Held-out check (`split_held_out`, `compare`): the model is fitted on part of the data and the
+nominal and the fitted models are compared on the rest, in both errors per joint. A fitted model
+whose held-out rms error exceeds the nominal's by more than `tolerance` (5 %) in either quantity on
+any joint is refused: `Identification.accepted` is False, `reason` names the joint, the quantity
+and both figures, a warning says so, and `Identification.model` is the nominal model.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -45,6 +55,10 @@ from fdi.validation import check_finite, finite_number, integer
 FORMAT = "fdi-identified-model"
 VERSION = 1
 FLOOR = 1e-3   # zero nominal armature/friction start at this fraction of their scale (softplus > 0)
+HELD_OUT = 0.25   # the fraction of the runs (of a single run: of its time) held out from the fit
+TOLERANCE = 0.05  # the held-out rms error increase per joint and quantity beyond which a fit is refused
+
+log = logging.getLogger(__name__)
 
 
 # ------------------------------------------------------------------------------- parametrisation
@@ -98,23 +112,32 @@ def softplus_inverse(y: torch.Tensor) -> torch.Tensor:
 @dataclass(frozen=True)
 class Transitions:
     """Fault-free sample intervals, (N, n) each: the measured state at t, the torque held over the
-    interval, and the measured state at t + Δt."""
+    interval, and the measured state at t + Δt; `run` (N,): the recorded run of each interval (None:
+    one run), the intervals of a run in time order."""
     q: torch.Tensor
     qd: torch.Tensor
     tau: torch.Tensor
     q_next: torch.Tensor
     qd_next: torch.Tensor
+    run: torch.Tensor | None = None
 
     @staticmethod
     def of_runs(q: Sequence[torch.Tensor], qd: Sequence[torch.Tensor], tau: Sequence[torch.Tensor],
-                labels: Sequence[torch.Tensor | None] | None = None) -> "Transitions":
+                labels: Sequence[torch.Tensor | None] | None = None,
+                groups: Sequence[object] | None = None) -> "Transitions":
         """The fault-free intervals (label 0, or all without labels) of runs q, qd (T+1, n) and tau
-        (at least T rows; row t is held over interval t)."""
-        parts: list[list[torch.Tensor]] = [[] for _ in range(5)]
+        (at least T rows; row t is held over interval t). groups: one key per run, equal for the
+        windows of one recorded run (default: every run its own)."""
+        keys = list(range(len(q))) if groups is None else list(groups)
+        if len(keys) != len(q):
+            raise ValueError(f"groups: {len(keys)} keys for {len(q)} runs")
+        index = {key: i for i, key in enumerate(dict.fromkeys(keys))}
+        parts: list[list[torch.Tensor]] = [[] for _ in range(6)]
         for b, (qb, qdb, taub) in enumerate(zip(q, qd, tau)):
             T = qb.shape[0] - 1
             keep = torch.ones(T, dtype=torch.bool) if labels is None or labels[b] is None else labels[b][:T] == 0
-            for part, x in zip(parts, (qb[:-1], qdb[:-1], taub[:T], qb[1:], qdb[1:])):
+            run = torch.full((T,), index[keys[b]], dtype=torch.int64)
+            for part, x in zip(parts, (qb[:-1], qdb[:-1], taub[:T], qb[1:], qdb[1:], run)):
                 part.append(x[keep])
         out = Transitions(*(torch.cat(p) for p in parts))
         if len(out.q) == 0:
@@ -123,6 +146,42 @@ class Transitions:
 
     def __len__(self) -> int:
         return len(self.q)
+
+    def subset(self, keep: torch.Tensor) -> "Transitions":
+        """The intervals where the boolean mask `keep` (N,) is True."""
+        return Transitions(*(None if x is None else x[keep] for x in
+                             (self.q, self.qd, self.tau, self.q_next, self.qd_next, self.run)))
+
+    def to(self, like: Robot) -> "Transitions":
+        """The data in the robot's dtype and device."""
+        return Transitions(*(x.to(dtype=like.dtype, device=like.device) for x in
+                             (self.q, self.qd, self.tau, self.q_next, self.qd_next)),
+                           None if self.run is None else self.run.to(like.device))
+
+
+def split_held_out(data: Transitions, fraction: float = HELD_OUT, seed: int = 0) -> tuple[Transitions, Transitions, str]:
+    """(fit part, held-out part, the rule applied). Several runs: round(fraction·runs) whole runs
+    (at least one, and one left to fit) drawn by a permutation seeded with `seed`; one run: its
+    intervals cut into round(1/fraction) contiguous blocks of time, one drawn by `seed` held out."""
+    runs = torch.zeros(len(data), dtype=torch.int64) if data.run is None else data.run.cpu()
+    ids = runs.unique()
+    generator = torch.Generator().manual_seed(seed)
+    if len(ids) > 1:
+        count = min(max(round(fraction * len(ids)), 1), len(ids) - 1)
+        held = ids[torch.randperm(len(ids), generator=generator)[:count]]
+        mask = torch.isin(runs, held)
+        rule = f"{count} of {len(ids)} runs held out"
+    else:
+        blocks = max(round(1 / fraction), 2)
+        if len(data) < 2 * blocks:
+            raise ValueError(f"identification: {len(data)} fault-free sample intervals in one run, too few to hold "
+                             f"out one of {blocks} blocks of time (needs at least {2 * blocks})")
+        block = int(torch.randint(blocks, (), generator=generator))
+        position = torch.arange(len(data)) * blocks // len(data)
+        mask = position == block
+        rule = f"time block {block + 1} of {blocks} of the run held out"
+    mask = mask.to(data.q.device)
+    return data.subset(~mask), data.subset(mask), rule
 
 
 @dataclass(frozen=True)
@@ -166,16 +225,57 @@ def errors(robot: Robot, data: Transitions, dt: float, substeps: int | None = No
     return Errors(velocity.pow(2).mean(0).sqrt().tolist(), torque.pow(2).mean(0).sqrt().tolist())
 
 
+def compare(nominal: Errors, fitted: Errors, joint_names: Sequence[str], tolerance: float = TOLERANCE) -> str | None:
+    """None where the fitted model's rms errors are within (1 + tolerance)·the nominal's on every
+    joint in both quantities; else a sentence naming the worst increase (joint, quantity, both
+    figures) and the other joints and quantities that got worse."""
+    worse = []
+    for quantity, unit, before, after in (("one-step velocity", "rad/s", nominal.velocity, fitted.velocity),
+                                          ("torque", "N·m", nominal.torque, fitted.torque)):
+        for name, x, y in zip(joint_names, before, after):
+            if y > (1 + tolerance) * x:
+                worse.append((y / x if x > 0 else math.inf, name, quantity, unit, x, y))
+    if not worse:
+        return None
+    worse.sort(key=lambda w: -w[0])
+    ratio, name, quantity, unit, x, y = worse[0]
+    text = (f"joint {name!r}: held-out {quantity} rms error {y:.4g} {unit} with the identified model against "
+            f"{x:.4g} {unit} with the nominal one ({ratio:.3g}×, tolerance {1 + tolerance:.3g}×)")
+    others = ", ".join(f"{w[1]!r} {w[2]} {w[0]:.3g}×" for w in worse[1:])
+    return text + (f"; also worse: {others}" if others else "")
+
+
 # ------------------------------------------------------------------------------- the fit
 @dataclass(frozen=True)
 class Identification:
-    """The identified model, its errors and the nominal's on the fit data, the optimiser's record."""
+    """The fitted model and the nominal one; their errors on the fit part (`before`, `after`) and on
+    the held-out part (`heldout_before`, `heldout_after`) of the data, split by `held_out` (the rule
+    applied); whether the fitted model passed the held-out check (`accepted`, else `reason`); the
+    optimiser's record."""
     robot: Robot
+    nominal: Robot
     before: Errors
     after: Errors
+    heldout_before: Errors
+    heldout_after: Errors
+    held_out: str
+    accepted: bool
+    reason: str | None
     loss: list[float]             # the objective at the nominal model and after the fit
     iterations: int
     projected: list[str]          # links whose nominal inertia was not physical (see inertia_log_cholesky)
+
+    @property
+    def model(self) -> Robot:
+        """The model to use: the fitted one if accepted, else the nominal one."""
+        return self.robot if self.accepted else self.nominal
+
+    def as_dict(self) -> dict:
+        """The errors, the split, the decision and the optimiser's record, as plain data."""
+        return {"before": self.before.as_dict(), "after": self.after.as_dict(),
+                "heldout_before": self.heldout_before.as_dict(), "heldout_after": self.heldout_after.as_dict(),
+                "held_out": self.held_out, "accepted": self.accepted, "reason": self.reason,
+                "loss": self.loss, "iterations": self.iterations}
 
 
 class _Parameters:
@@ -206,29 +306,48 @@ class _Parameters:
 
 
 def identify(nominal: Robot, data: Transitions, dt: float, *, substeps: int | None = None,
-             coulomb_velocity: float = COULOMB_VELOCITY, iterations: int = 200,
-             prior: float = 1e-6) -> Identification:
+             coulomb_velocity: float = COULOMB_VELOCITY, iterations: int = 200, prior: float = 1e-6,
+             held_out: float = HELD_OUT, seed: int = 0, tolerance: float = TOLERANCE) -> Identification:
     """Fit `nominal`'s inertial parameters, armature and friction to fault-free `data` sampled at
-    `dt` (s) by minimising the one-step velocity prediction error (module docstring).
+    `dt` (s) by minimising the one-step velocity prediction error, and check the fit on held-out
+    data (module docstring).
 
     substeps, coulomb_velocity: the model's RK4 steps per interval and Coulomb smoothing (as the
     plant's, `fdi.sim.rollout`); iterations: L-BFGS iterations at most; prior: the weight of the
     ridge towards the nominal parameters (relative to the normalised error, ~1 for a model that
-    predicts no change of velocity)."""
+    predicts no change of velocity); held_out, seed: the fraction held out and the seed of its draw
+    (`split_held_out`); tolerance: the relative rms error increase refused (`compare`)."""
     if not isinstance(nominal, Robot):
         raise TypeError(f"nominal: expected an fdi.robots.Robot, got {type(nominal).__name__}")
     dt = check_dt(dt)
     substeps = default_substeps(dt) if substeps is None else check_substeps(substeps)
     integer("iterations", iterations, at_least=1)
+    integer("seed", seed, at_least=0)
     finite_number("prior", prior, at_least=0)
+    finite_number("tolerance", tolerance, at_least=0)
+    if not 0 < finite_number("held_out", held_out) < 1:
+        raise ValueError(f"held_out: the fraction held out must be in (0, 1), got {held_out!r}")
     if data.q.shape[-1] != nominal.dof:
         raise ValueError(f"data: {data.q.shape[-1]} joints, the robot {nominal.name!r} has {nominal.dof}")
     if len(data) < 2:
         raise ValueError(f"identification needs at least 2 fault-free sample intervals, got {len(data)}")
-    data = Transitions(*(x.to(dtype=nominal.dtype, device=nominal.device) for x in
-                         (data.q, data.qd, data.tau, data.q_next, data.qd_next)))
+    data = data.to(nominal)
     for name in ("q", "qd", "tau", "q_next", "qd_next"):
         check_finite(f"data.{name}", getattr(data, name))
+    fit_data, test_data, rule = split_held_out(data, held_out, seed)
+    fitted, loss, steps, projected = _fit(nominal, fit_data, dt, substeps, coulomb_velocity, iterations, prior)
+    measure = lambda robot, part: errors(robot, part, dt, substeps, coulomb_velocity)  # noqa: E731
+    heldout_before, heldout_after = measure(nominal, test_data), measure(fitted, test_data)
+    reason = compare(heldout_before, heldout_after, nominal.joint_names, tolerance)
+    if reason is not None:
+        log.warning("identification refused, the nominal model is kept: %s", reason)
+    return Identification(fitted, nominal, measure(nominal, fit_data), measure(fitted, fit_data), heldout_before,
+                          heldout_after, rule, reason is None, reason, loss, steps, projected)
+
+
+def _fit(nominal: Robot, data: Transitions, dt: float, substeps: int, coulomb_velocity: float, iterations: int,
+         prior: float) -> tuple[Robot, list[float], int, list[str]]:
+    """(fitted robot, objective before and after, L-BFGS iterations, projected links)."""
     params = _Parameters(nominal, data, dt)
     weight = 1.0 / (data.qd_next - data.qd).pow(2).mean(0).clamp_min(1e-30)
 
@@ -254,22 +373,19 @@ def identify(nominal: Robot, data: Transitions, dt: float, *, substeps: int | No
         last = float(objective(x))
         fitted = params.robot(x.detach())
     steps = optimizer.state[optimizer._params[0]].get("n_iter", 0)
-    return Identification(fitted, errors(nominal, data, dt, substeps, coulomb_velocity),
-                          errors(fitted, data, dt, substeps, coulomb_velocity), [first, last], int(steps),
-                          params.projected)
+    return fitted, [first, last], int(steps), params.projected
 
 
 # ------------------------------------------------------------------------------- the file
 def save_parameters(path: str | Path, identification: Identification, **about) -> Path:
-    """Write the identified parameters (JSON, atomically) with their errors; `about`: plain data
-    recorded with them (e.g. the recording and the settings)."""
-    robot = identification.robot
+    """Write the parameters of `identification.model` (JSON, atomically: the identified ones, or
+    the nominal ones where the fit was refused) with the errors and the decision; `about`: plain
+    data recorded with them (e.g. the recording and the settings)."""
+    robot = identification.model
     return write_json(path, {
         "format": FORMAT, "version": VERSION, "robot": robot.name, "joint_names": list(robot.joint_names),
         "parameters": {name: value.tolist() for name, value in robot.parameters.items()},
-        "errors": {"before": identification.before.as_dict(), "after": identification.after.as_dict()},
-        "loss": identification.loss, "iterations": identification.iterations,
-        "projected_links": identification.projected, **about})
+        **identification.as_dict(), "projected_links": identification.projected, **about})
 
 
 def load_parameters(path: str | Path, robot: Robot) -> Robot:

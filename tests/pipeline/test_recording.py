@@ -44,7 +44,7 @@ def test_the_nominal_model_is_identified_from_the_recording(recordings, tmp_path
                             "robot.nominal.iterations=5")
     saved = json.loads((tmp_path / "run" / "identified_model.json").read_text())
     identified = metrics["nominal_identification"]
-    assert saved["errors"] == {k: identified[k] for k in ("before", "after")} and saved["split"] == "mlp"
+    assert {k: saved[k] for k in identified} == identified and saved["split"] == "mlp"
     # the objective decreased (on 60 noisy patterns of the nominal arm itself the fit can only
     # follow the noise: the rms error of a joint may rise while the normalised sum falls)
     assert saved["loss"][1] < saved["loss"][0] and identified["iterations"] <= 5

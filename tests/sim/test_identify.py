@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from fdi import robots, sim
-from fdi.sim.identify import (Transitions, errors, identify, inertia_log_cholesky, load_parameters,
-                              log_cholesky_inertia, save_parameters)
+from fdi.sim.identify import (Errors, Transitions, compare, identify, inertia_log_cholesky, load_parameters,
+                              log_cholesky_inertia, save_parameters, split_held_out)
 
 DT, L1 = 0.01, 0.5  # the two-link arm's sample period and upper-arm length (m)
 
@@ -50,7 +50,7 @@ def base_parameters(r: robots.Robot) -> torch.Tensor:
 @pytest.fixture(scope="module")
 def perturbed():
     """A nominal two-link arm with Coulomb friction, the plant with forearm mass and inertia ×1.2
-    and friction ×1.3, and noise-free closed-loop runs with torque dither: 6 for the fit, 2 held out."""
+    and friction ×1.3, and 8 noise-free closed-loop runs with torque dither (6 fitted, 2 held out)."""
     nominal = robots.load("twolink").with_parameters(coulomb=torch.tensor([[0.3, -0.3], [0.1, -0.1]],
                                                                           dtype=torch.float64))
     scale = torch.tensor([1.0, 1.2], dtype=torch.float64)
@@ -59,14 +59,12 @@ def perturbed():
     start, goal = sim.random_motions(nominal, 8, torch.Generator().manual_seed(0), 0.2, 2.0, 0.8)
     runs = sim.simulate(plant, sim.Quintic(start, goal, 3.0), 50, DT, substeps=4, dither=[3.0, 0.6], seed=1,
                         controller=sim.ComputedTorque(nominal, 100.0, 20.0))
-    fit_runs, held_out = runs[:6], runs[6:]
-    data = Transitions.of_runs(fit_runs.q, fit_runs.qd, fit_runs.tau, fit_runs.labels)
-    fit = identify(nominal, data, DT, substeps=4, iterations=60)
-    return nominal, plant, fit, Transitions.of_runs(held_out.q, held_out.qd, held_out.tau)
+    fit = identify(nominal, Transitions.of_runs(runs.q, runs.qd, runs.tau, runs.labels), DT, substeps=4, iterations=60)
+    return nominal, plant, fit
 
 
 def test_identification_recovers_the_perturbed_plant(perturbed):
-    nominal, plant, fit, held_out = perturbed
+    nominal, plant, fit = perturbed
     true, found, before = base_parameters(plant), base_parameters(fit.robot), base_parameters(nominal)
     # the identifiable inertial combinations: within 1e-3 (kg·m², kg·m), where the nominal is off
     # by up to 0.1; the unidentifiable ones (m2 alone, the out-of-plane inertia) are not asserted
@@ -77,13 +75,17 @@ def test_identification_recovers_the_perturbed_plant(perturbed):
     for inertia in fit.robot.inertia:
         moments = torch.linalg.eigvalsh(inertia)
         assert moments.min() > 0 and moments[0] + moments[1] >= moments[2]
-    # on held-out runs the identified model predicts the velocities 50× better than the nominal
-    assert max(errors(fit.robot, held_out, DT, 4).velocity) < max(errors(nominal, held_out, DT, 4).velocity) / 50
+    # on the held-out runs the identified model predicts the velocities 50× better than the nominal,
+    # the torques 10× better: accepted, and the model to use
+    assert fit.held_out == "2 of 8 runs held out"
+    assert max(fit.heldout_after.velocity) < max(fit.heldout_before.velocity) / 50
+    assert max(fit.heldout_after.torque) < min(fit.heldout_before.torque) / 10
+    assert fit.accepted and fit.reason is None and fit.model is fit.robot
     assert fit.loss[1] < fit.loss[0] / 1000
 
 
 def test_identified_parameters_round_trip_and_bad_files_are_named(perturbed, tmp_path):
-    nominal, _, fit, _ = perturbed
+    nominal, _, fit = perturbed
     path = save_parameters(tmp_path / "identified.json", fit, recording="test")
     loaded = load_parameters(path, nominal)
     for name, value in fit.robot.parameters.items():
@@ -95,3 +97,37 @@ def test_identified_parameters_round_trip_and_bad_files_are_named(perturbed, tmp
         load_parameters(tmp_path / "other.json", nominal)
     with pytest.raises(FileNotFoundError, match="identified model not found"):
         load_parameters(tmp_path / "missing.json", nominal)
+
+
+def transitions(runs: int, intervals: int, groups=None) -> Transitions:
+    """Runs of (intervals + 1) states whose q holds the run's index and the interval's time."""
+    q = [torch.stack([torch.full((intervals + 1,), float(b)), torch.arange(intervals + 1.0)], -1) for b in range(runs)]
+    return Transitions.of_runs(q, q, [x[:-1] for x in q], groups=groups)
+
+
+def test_whole_runs_are_held_out_and_the_windows_of_a_recorded_run_stay_together():
+    fit, held, rule = split_held_out(transitions(8, 5), seed=3)
+    assert rule == "2 of 8 runs held out" and len(held) == 10 and len(fit) == 30
+    assert set(held.q[:, 0].tolist()).isdisjoint(fit.q[:, 0].tolist())
+    assert split_held_out(transitions(8, 5), seed=3)[1].q.tolist() == held.q.tolist()  # seeded
+    # 8 windows of 4 recorded runs: 1 run (both its windows) held out
+    fit, held, rule = split_held_out(transitions(8, 5, groups=[0, 0, 1, 1, 2, 2, 3, 3]), seed=3)
+    assert rule == "1 of 4 runs held out" and sorted(set(held.q[:, 0].tolist())) in ([0, 1], [2, 3], [4, 5], [6, 7])
+
+
+def test_a_single_run_holds_out_a_contiguous_block_of_time():
+    fit, held, rule = split_held_out(transitions(1, 40), seed=1)
+    times = held.q[:, 1]
+    assert rule.endswith("of 4 of the run held out") and len(held) == 10 and len(fit) == 30
+    assert torch.equal(times, torch.arange(times[0].item(), times[0].item() + 10))
+    with pytest.raises(ValueError, match=r"7 fault-free sample intervals in one run, too few to hold out one of 4 "
+                                         r"blocks of time \(needs at least 8\)"):
+        split_held_out(transitions(1, 7))
+
+
+def test_the_check_names_the_worst_joint_and_quantity_with_both_figures():
+    nominal = Errors(velocity=[0.01, 0.02], torque=[13.5, 2.0])
+    assert compare(nominal, Errors(velocity=[0.005, 0.0209], torque=[10.0, 2.09]), ["waist", "elbow"]) is None
+    reason = compare(nominal, Errors(velocity=[0.005, 0.022], torque=[2102.0, 2.0]), ["waist", "elbow"])
+    assert reason == ("joint 'waist': held-out torque rms error 2102 N·m with the identified model against 13.5 N·m "
+                      "with the nominal one (156×, tolerance 1.05×); also worse: 'elbow' one-step velocity 1.1×")
