@@ -57,6 +57,7 @@ data:                    # the paper's data sets; runs are condition-major
     onset: 5
   rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
   fig12:                 # Figs. 12-13: the named motion once per condition, fault from sample 10
+    recording: null
     trajectories: 1
     samples: 60
     motion: named
@@ -71,6 +72,7 @@ data:                    # the paper's data sets; runs are condition-major
   # catalogue's faults and faults outside it, from an onset anywhere in the run (at rest too).
   # scenario_val: its own seed stream and other controller gains, for choosing settings.
   scenario_test:
+    recording: null
     trajectories: 12
     samples: 300
     motion: &puma_motion {segments: 2, duration: [0.6, 0.9], hold: [0.1, 0.5], max_displacement: 1.0,
@@ -96,6 +98,7 @@ data:                    # the paper's data sets; runs are condition-major
       - {type: pid, kp: [400, 460, 94, 19, 17, 19], ki: [800, 920, 190, 38, 34, 38],   # ω ≈ 10 rad/s
          kd: [80, 92, 19, 3.8, 3.4, 3.9]}
   scenario_val:
+    recording: null
     trajectories: 8
     samples: 300
     motion: *puma_motion

@@ -56,6 +56,7 @@ data:                    # the paper's data sets; runs are condition-major
     onset: 10
   rbf_val: *rbf_test    # the test protocol on its own seed stream: settings are chosen on it
   fig8:                  # Fig. 8: the paper's motion, joint 1 (index 0) locked from sample 10 to 160
+    recording: null
     trajectories: 1
     samples: 200
     motion: named
@@ -71,6 +72,7 @@ data:                    # the paper's data sets; runs are condition-major
   # catalogue's faults and faults outside it, from an onset anywhere in the run (at rest too).
   # scenario_val: its own seed stream and other controller gains, for choosing settings.
   scenario_test:
+    recording: null
     trajectories: 15
     samples: 300
     motion: &twolink_motion {segments: 2, duration: [0.6, 1.0], hold: [0.1, 0.4], max_displacement: 1.2,
@@ -93,6 +95,7 @@ data:                    # the paper's data sets; runs are condition-major
       - {kp: 64.0, kd: 16.0}                                   # computed torque, other gains
       - {type: pid, kp: [100, 40], ki: [200, 80], kd: [20, 4]}   # stiff elbow: the shoulder's swing drives it
   scenario_val:
+    recording: null
     trajectories: 10
     samples: 300
     motion: *twolink_motion

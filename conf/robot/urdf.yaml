@@ -32,6 +32,7 @@ faults: null             # null: free-swinging, then locked, for each monitored 
 data:                    # the Puma preset's data sets (conditions null: every fault, then none), with
                          # joint stops: a falling link, or one it pushes, stops at its joint limits
   mlp:
+    recording: null
     trajectories: 810
     samples: 10
     conditions: [none]
@@ -39,6 +40,7 @@ data:                    # the Puma preset's data sets (conditions null: every f
     dither: null         # N·m (null: 2 rad/s² × each joint's mean M_ii)
     joint_stops: true
   rbf_train:
+    recording: null
     trajectories: 15
     samples: 12
     conditions: null
@@ -46,6 +48,7 @@ data:                    # the Puma preset's data sets (conditions null: every f
     onset: 0
     joint_stops: true
   rbf_test: &rbf_test
+    recording: null
     trajectories: 30
     samples: 15
     conditions: null
@@ -58,6 +61,7 @@ data:                    # the Puma preset's data sets (conditions null: every f
   # computed-torque controllers the other splits do not use, the catalogue's faults and losses of
   # effectiveness outside it from an onset anywhere. scenario_val: its own seeds and controllers.
   scenario_test:
+    recording: null
     trajectories: 12
     samples: 300
     motion: &urdf_motion {segments: 2, duration: [0.6, 0.9], hold: [0.1, 0.5],
@@ -75,6 +79,7 @@ data:                    # the Puma preset's data sets (conditions null: every f
       - {kp: 64.0, kd: 16.0, nominal: {friction: false}}             # ω = 8 rad/s, no friction feedforward
       - {kp: 196.0, kd: 28.0, nominal: {perturbation: 0.1, seed: 1}}  # ω = 14, a model 10 % off
   scenario_val:
+    recording: null
     trajectories: 8
     samples: 300
     motion: *urdf_motion

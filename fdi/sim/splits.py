@@ -24,13 +24,17 @@ give bit-identical data, and splits do not share trajectories (a validation spli
 `scenario_val` is independent of `scenario_test`, and of every split at another seed).
 
 A split with a `recording` (a `.npz`, `.csv` or `fdi.sim.Runs` file, see `fdi.sim.recording`) is
-read from it instead: its runs cut into windows of `samples` intervals (all of a run's length when
-absent), checked against the robot (joints, names, sample period), labelled per interval when the
-split's conditions include faults; the simulation fields are then ignored.
+read from it instead, checked against the robot (joints, names, sample period); the file decides
+what the simulation fields would, so a split written for simulation takes a recording as it is:
+its runs are cut into windows of `samples` intervals, or of the shortest run's length where that
+is shorter (or `samples` is absent); a labelled recording may hold the classes of the split's
+conditions, an unlabelled one is fault-free whatever they say (with a warning where they name
+faults); the other simulation fields are ignored.
 
 `nominal` replaces the config's robot, the plant that simulates the splits and the model its
 controller starts from (`nominal_robot`), by parameters identified from a recorded split
-(`identify: true`, `identify_nominal` writes them beside the run) or from a file (`parameters`).
+(`identify: true`, `identify_nominal` writes them beside the run; the URDF's where the fit predicts
+worse on held-out recorded runs, see `fdi.sim.identify`) or from a file (`parameters`).
 
 Config schema (defaults in brackets; angles in rad, times in s):
     name: robot for fdi.robots.load (a label when `urdf` is given);  urdf [null]: path of a URDF
@@ -75,6 +79,7 @@ Config schema (defaults in brackets; angles in rad, times in s):
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -87,7 +92,7 @@ from fdi import robots
 from fdi.sim.control import (PID, PROFILES, ComputedTorque, PerRun, Quintic, Segments, nominal_model, random_motions,
                              random_waypoints)
 from fdi.sim.faults import Fault, fault_from_dict
-from fdi.sim.identify import Transitions, identify, load_parameters, save_parameters
+from fdi.sim.identify import HELD_OUT, TOLERANCE, Transitions, identify, load_parameters, save_parameters
 from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, StickSlip, check_dt
 from fdi.sim.recording import read_recording, recording_runs
 from fdi.sim.runs import Runs
@@ -96,6 +101,7 @@ from fdi.errors import ConfigError, config_errors
 from fdi.validation import integer
 
 IDENTIFIED_FILE = "identified_model.json"  # the identified nominal model, beside the run
+log = logging.getLogger(__name__)
 
 # `fdi`: the detector's settings (read by fdi.pipeline), ignored here.
 ROBOT_FIELDS = {"name", "urdf", "fixed_joints", "armature", "friction", "dt", "substeps", "coulomb_velocity",
@@ -222,12 +228,8 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     faults = catalogue(cfg, robot.dof)
     templates, names = _conditions(f"{where}.conditions", spec.get("conditions", ["none"]), faults, robot.dof)
     if spec.get("recording") is not None:
-        samples = None if spec.get("samples") is None else _int(f"{where}.samples", spec["samples"], 1)
-        try:
-            return recording_runs(read_recording(_path(spec["recording"])), robot, cfg["dt"], faults,
-                                  [0 if t is None else names.index(t.name) for t in templates], samples)
-        except (OSError, ValueError) as err:
-            raise ConfigError(f"{where}.recording: {err}") from None
+        return _recorded(spec, where, robot, cfg["dt"], faults, [0 if t is None else names.index(t.name)
+                                                                   for t in templates])
     robot = robot if plant is None else plant
     count = _int(f"{where}.trajectories", spec["trajectories"], 1)
     samples = _int(f"{where}.samples", spec["samples"], 1)
@@ -308,6 +310,26 @@ def _make_split(robot_cfg: Mapping, split: str, seed: int, cache_dir: str | Path
     twin = templates.index(None) * count + torch.arange(len(run_faults)) % count
     change = (runs.qd_true[:, 1:] - runs.qd_true[twin, 1:]).abs().amax(-1)
     return replace(runs, fault_effect=torch.where(runs.labels != 0, change, 0.0).amax(1))
+
+
+def _recorded(spec: dict, where: str, robot: robots.Robot, dt: float, faults: list[Fault],
+              classes: list[int]) -> Runs:
+    """A recorded split's runs. The file decides what the simulation keys would: a recording without
+    labels is fault-free (its conditions, written for the simulation, are not asked of it), and its
+    runs are cut into windows of `samples` intervals or of the shortest run's length where that is
+    shorter (the file's length: no `samples` to match)."""
+    samples = None if spec.get("samples") is None else _int(f"{where}.samples", spec["samples"], 1)
+    try:
+        recording = read_recording(_path(spec["recording"]))
+        shortest = min(run.q.shape[0] - 1 for run in recording.runs)
+        samples = shortest if samples is None else min(samples, shortest)
+        unlabelled = all(run.labels is None for run in recording.runs)
+        if unlabelled and classes != [0]:
+            log.warning("%s.recording: %s has no labels: its runs are read as fault-free (the split's conditions "
+                        "name faults; label the recording for a split that needs them)", where, recording.source)
+        return recording_runs(recording, robot, dt, faults, [0] if unlabelled else classes, samples)
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"{where}.recording: {err}") from None
 
 
 def _conditions(where: str, conditions, faults: list[Fault], dof: int) -> tuple[list[Fault | None], tuple[str, ...]]:
@@ -482,14 +504,16 @@ def _sha256(path) -> str:
 def data_identity(robot_cfg: Mapping, split: str) -> dict:
     """What a split's data depend on besides the robot's settings, for cache keys (e.g. the MLP's):
     its config, with the sha256 of the files it is read from (its recording) or derived from (the
-    recording the nominal model is identified from, or the identified-model file)."""
+    recording the nominal model is identified from and its held-out check's rule, or the
+    identified-model file)."""
     cfg, spec, _ = _split_spec(robot_cfg, split)
     spec = _settled(spec)
     if spec.get("recording") is not None:
         return {**spec, "sha256": _sha256(spec["recording"])}
     nominal = _nominal(cfg)
     if nominal["identify"]:
-        return {**spec, "nominal_sha256": _sha256(cfg["data"][nominal["split"]]["recording"])}
+        return {**spec, "nominal_sha256": _sha256(cfg["data"][nominal["split"]]["recording"]),
+                "nominal_check": {"held_out": HELD_OUT, "tolerance": TOLERANCE}}
     if nominal["parameters"] is not None:
         return {**spec, "nominal_sha256": _sha256(nominal["parameters"])}
     return spec
@@ -513,22 +537,25 @@ def _nominal(cfg: dict) -> dict:
 
 def identify_nominal(robot_cfg: Mapping, run_dir: str | Path, seed: int = 0) -> dict | None:
     """With `nominal.identify`: fit the robot's nominal model to the fault-free runs of the recorded
-    split `nominal.split` and write it to `run_dir`/identified_model.json (atomically); returns its
-    errors before and after (see `fdi.sim.identify`). None (and nothing written) without."""
+    split `nominal.split`, check it on held-out recorded runs (`fdi.sim.identify.identify`, seeded
+    with `seed`) and write the model to `run_dir`/identified_model.json (atomically): the identified
+    parameters, or the URDF's where the fit was refused; returns the errors and the decision
+    (`Identification.as_dict`). None (and nothing written) without."""
     cfg = _check_fields("robot config", plain(robot_cfg), ROBOT_FIELDS, ("name", "dt", "reference", "data"))
     nominal = _nominal(cfg)
     if not nominal["identify"]:
         return None
     runs = make_split(cfg, nominal["split"], seed)
     robot = load_robot(cfg)
+    recorded_run = [name for name, _ in runs.settings["recording"]["windows"]]  # its windows: one group
     with config_errors("nominal: "):
-        fit = identify(robot, Transitions.of_runs(runs.q, runs.qd, runs.tau, runs.labels), cfg["dt"],
+        fit = identify(robot, Transitions.of_runs(runs.q, runs.qd, runs.tau, runs.labels, recorded_run), cfg["dt"],
                        substeps=cfg.get("substeps"), coulomb_velocity=cfg.get("coulomb_velocity", COULOMB_VELOCITY),
-                       iterations=nominal["iterations"], prior=nominal["prior"])
+                       iterations=nominal["iterations"], prior=nominal["prior"], seed=seed)
     about = {"recording": cfg["data"][nominal["split"]]["recording"], "split": nominal["split"],
              "settings": {k: nominal[k] for k in ("iterations", "prior")}}
     save_parameters(Path(run_dir) / IDENTIFIED_FILE, fit, **about)
-    return {"before": fit.before.as_dict(), "after": fit.after.as_dict(), "iterations": fit.iterations}
+    return fit.as_dict()
 
 
 def nominal_robot(robot_cfg: Mapping, run_dir: str | Path | None = None) -> robots.Robot:

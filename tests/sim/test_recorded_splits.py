@@ -1,12 +1,14 @@
 """Data splits read from recordings (`robot.data.<split>.recording`): the same data as the runs
 written, and one clear message for each input that does not fit the robot config."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
-from fdi import sim
-from fdi.sim.splits import ConfigError, plain
+from fdi import robots, sim
+from fdi.sim.splits import IDENTIFIED_FILE, ConfigError, identify_nominal, nominal_robot, plain
 from tests.sim.test_splits import compose
 
 SMALL = ["robot.data.mlp.trajectories=3", "robot.data.mlp.window=30", "robot.data.rbf_train.trajectories=1",
@@ -65,6 +67,9 @@ def test_samples_cut_each_run_into_windows(config, simulated, tmp_path):
     got = recorded(config, "mlp", write_npz(tmp_path / "r.npz", runs), samples=4)
     assert got.q.shape == (6, 5, 2)  # 2 windows per run, the last 2 intervals dropped
     assert torch.equal(got.q[1], runs.q[0, 4:9]) and torch.equal(got.tau[3], runs.tau[1, 4:8])
+    # samples beyond the file's runs: the runs whole (a split written for simulation needs no edit)
+    got = recorded(config, "mlp", write_npz(tmp_path / "r.npz", runs), samples=12)
+    assert torch.equal(got.q, runs.q) and torch.equal(got.tau, runs.tau)
 
 
 def test_bad_recordings_are_refused_one_message_each(config, simulated, tmp_path):
@@ -87,11 +92,6 @@ def test_bad_recordings_are_refused_one_message_each(config, simulated, tmp_path
         ("mlp", write_npz(tmp_path / "nan.npz", mlp, qd=np.where(np.arange(11)[None, :, None] == 4, np.nan,
                                                                  mlp.qd.numpy())), {},
          r"nan.npz \(run 0\): qd: non-finite value nan at index \(4, 0\)"),
-        ("mlp", write_npz(tmp_path / "short.npz", mlp), {"samples": 12},
-         r"short.npz: run 0 has 10 sample intervals, fewer than the data set's samples = 12"),
-        ("rbf_train", write_npz(tmp_path / "unlabelled.npz", faulty, labels=None), {},
-         r"unlabelled.npz: this data set holds faults \(\['locked_joint0', 'locked_joint1', 'none'\]\), so every "
-         r"run needs labels"),
         ("rbf_train", write_npz(tmp_path / "class.npz", faulty, labels=np.where(faulty.labels.numpy() == 1, 5,
                                                                                 faulty.labels.numpy())), {},
          r"class.npz \(run 0\): label 5 at interval 0 is not a class of this data set"),
@@ -112,3 +112,59 @@ def test_the_mlp_needs_two_patterns(config, simulated, tmp_path):
     runs = recorded(config, "mlp", write_npz(tmp_path / "tiny.npz", mlp[:1]), samples=1)[:1]
     with pytest.raises(ValueError, match=r"recorded: 1 pattern\(s\); the MLP needs at least 2"):
         mlp_patterns(runs, [0, 1], name="recorded")
+
+
+@pytest.fixture(scope="module")
+def noisy_torque_recording(tmp_path_factory):
+    """4 fault-free closed-loop runs of 30 intervals of the config's own arm (the nominal model is
+    exact) with torque dither [3, 0.6] N·m, whose logged torque carries noise of twice the dither:
+    unlabelled, shorter than scenario_val's samples, whose conditions name faults."""
+    robot = robots.load("twolink")
+    start, goal = sim.random_motions(robot, 4, torch.Generator().manual_seed(0), 0.2, 2.0, 0.8)
+    dither = torch.tensor([3.0, 0.6], dtype=torch.float64)
+    runs = sim.simulate(robot, sim.Quintic(start, goal, 1.0), 30, 0.01, substeps=4, seed=1, dither=dither.tolist(),
+                        controller=sim.ComputedTorque(robot, 100.0, 20.0))
+    logged = runs.tau + 2 * dither * torch.randn(runs.tau.shape, generator=torch.Generator().manual_seed(2),
+                                                 dtype=torch.float64)
+    path = write_npz(tmp_path_factory.mktemp("noisy") / "noisy_torque.npz", runs, tau=logged.numpy(), labels=None)
+    return path, runs, logged
+
+
+def test_a_split_written_for_simulation_takes_a_recording_as_it_is(noisy_torque_recording, caplog):
+    path, runs, logged = noisy_torque_recording
+    cfg = plain(compose("twolink", f"robot.data.scenario_val.recording={path}"))  # no `+`
+    assert cfg["data"]["scenario_val"]["samples"] == 300 and "locked_joint0" in cfg["data"]["scenario_val"]["conditions"]
+    with caplog.at_level("WARNING", logger="fdi.sim.splits"):
+        got = sim.make_split(cfg, "scenario_val")
+    assert got.q.shape == (4, 31, 2) and torch.equal(got.q, runs.q) and torch.equal(got.tau, logged)
+    assert int(got.labels.abs().sum()) == 0 and got.faults == (None,) * 4
+    assert [r.message for r in caplog.records if r.name == "fdi.sim.splits"] == [
+        f"data.scenario_val.recording: {path} has no labels: its runs are read as fault-free (the split's "
+        "conditions name faults; label the recording for a split that needs them)"]
+    assert cfg["data"]["fig8"]["recording"] is None and sim.make_split(cfg, "fig8").q.shape == (1, 201, 2)  # simulated
+
+
+def test_an_identification_that_predicts_the_torque_worse_is_refused(noisy_torque_recording, tmp_path, caplog):
+    # the user's case: on a noisy torque channel the fit lowers the one-step velocity error and
+    # raises the torque error; the held-out check refuses it and the URDF's model is kept
+    path, _, _ = noisy_torque_recording
+    cfg = plain(compose("twolink", f"robot.data.scenario_val.recording={path}", "robot.nominal.identify=true",
+                        "robot.nominal.split=scenario_val", "robot.nominal.iterations=10"))
+    with caplog.at_level("WARNING", logger="fdi.sim.identify"):
+        result = identify_nominal(cfg, tmp_path, seed=0)
+    before, after = result["heldout_before"], result["heldout_after"]
+    assert result["held_out"] == "1 of 4 runs held out" and result["accepted"] is False
+    assert all(a < b for a, b in zip(after["velocity_rms"], before["velocity_rms"]))  # velocity alone: better
+    worst = max(range(2), key=lambda j: after["torque_rms"][j] / before["torque_rms"][j])
+    assert after["torque_rms"][worst] > 1.5 * before["torque_rms"][worst]
+    joint = ("shoulder", "elbow")[worst]
+    assert result["reason"].startswith(
+        f"joint '{joint}': held-out torque rms error {after['torque_rms'][worst]:.4g} N·m with the identified model "
+        f"against {before['torque_rms'][worst]:.4g} N·m with the nominal one")
+    assert [r.message for r in caplog.records if r.name == "fdi.sim.identify"] == [
+        f"identification refused, the nominal model is kept: {result['reason']}"]
+    saved = json.loads((tmp_path / IDENTIFIED_FILE).read_text())
+    assert {k: saved[k] for k in result} == result and saved["split"] == "scenario_val"
+    model, urdf = nominal_robot(cfg, tmp_path), robots.load("twolink")
+    for name, value in urdf.parameters.items():
+        assert torch.equal(getattr(model, name), value), name
