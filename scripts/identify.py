@@ -66,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, x, y in (("one-step velocity rms (rad/s)", before.velocity, after.velocity),
                            ("torque rms (N m)", before.torque, after.torque)):
             print(f"{part} {name}: nominal {[round(v, 6) for v in x]}, identified {[round(v, 6) for v in y]}")
-    print("identified model accepted" if fit.accepted else f"refused, the nominal model is written: {fit.reason}")
+    print("identified model accepted" if fit.accepted else "identified model refused (the warning says why): the "
+          "nominal model is written")
     if fit.projected:
         print(f"note: nominal inertia of {fit.projected} was not physically consistent; started from the nearest")
     print(f"wrote {out}")

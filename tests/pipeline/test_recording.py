@@ -10,7 +10,7 @@ from fdi import pipeline
 from fdi.sim import load_parameters, make_split, nominal_robot
 from fdi import robots
 from tests.pipeline.test_train import config
-from tests.sim.test_recorded_splits import write_csv, write_npz
+from tests.sim.test_recorded_splits import write_csv, write_noisy_torque_recording, write_npz
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +52,23 @@ def test_the_nominal_model_is_identified_from_the_recording(recordings, tmp_path
     reference = load_parameters(tmp_path / "run" / "identified_model.json", robots.load("twolink"))
     for name, value in reference.parameters.items():
         assert torch.equal(getattr(model, name), value)
+
+
+def test_a_refused_identification_keeps_the_urdf_model_and_the_run_goes_on(tmp_path):
+    # the default config's scenario_val as it is (no `+`, its conditions and samples): calibrated
+    # on the unlabelled recording and identified from it; the fit predicts the torque worse
+    path, _, _ = write_noisy_torque_recording(tmp_path / "noisy_torque.npz")
+    cfg, metrics = finished(tmp_path, f"robot.data.scenario_val.recording={path}", "robot.nominal.identify=true",
+                            "robot.nominal.split=scenario_val", "robot.nominal.iterations=10",
+                            "evaluation.validation=scenario_val", "detector.calibration.enabled=true")
+    identified = metrics["nominal_identification"]
+    assert identified["accepted"] is False and identified["held_out"] == "1 of 4 runs held out"
+    assert identified["reason"].startswith("joint 'elbow': held-out torque rms error")
+    assert metrics["validation"]["split"] == "scenario_val" and "calibration" in metrics
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["nominal_identification"] == identified
+    model, urdf = nominal_robot(cfg["robot"], tmp_path / "run"), robots.load("twolink")
+    for name, value in urdf.parameters.items():
+        assert torch.equal(getattr(model, name), value), name
 
 
 def test_identification_needs_a_recorded_split(tmp_path):

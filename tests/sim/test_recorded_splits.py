@@ -114,11 +114,11 @@ def test_the_mlp_needs_two_patterns(config, simulated, tmp_path):
         mlp_patterns(runs, [0, 1], name="recorded")
 
 
-@pytest.fixture(scope="module")
-def noisy_torque_recording(tmp_path_factory):
-    """4 fault-free closed-loop runs of 30 intervals of the config's own arm (the nominal model is
-    exact) with torque dither [3, 0.6] N·m, whose logged torque carries noise of twice the dither:
-    unlabelled, shorter than scenario_val's samples, whose conditions name faults."""
+def write_noisy_torque_recording(path):
+    """(path, runs, logged torque): 4 fault-free closed-loop runs of 30 intervals of the twolink
+    config's own arm (the nominal model is exact) with torque dither [3, 0.6] N·m, whose logged
+    torque carries noise of twice the dither, written unlabelled: shorter than scenario_val's
+    samples, while its conditions name faults."""
     robot = robots.load("twolink")
     start, goal = sim.random_motions(robot, 4, torch.Generator().manual_seed(0), 0.2, 2.0, 0.8)
     dither = torch.tensor([3.0, 0.6], dtype=torch.float64)
@@ -126,8 +126,12 @@ def noisy_torque_recording(tmp_path_factory):
                         controller=sim.ComputedTorque(robot, 100.0, 20.0))
     logged = runs.tau + 2 * dither * torch.randn(runs.tau.shape, generator=torch.Generator().manual_seed(2),
                                                  dtype=torch.float64)
-    path = write_npz(tmp_path_factory.mktemp("noisy") / "noisy_torque.npz", runs, tau=logged.numpy(), labels=None)
-    return path, runs, logged
+    return write_npz(path, runs, tau=logged.numpy(), labels=None), runs, logged
+
+
+@pytest.fixture(scope="module")
+def noisy_torque_recording(tmp_path_factory):
+    return write_noisy_torque_recording(tmp_path_factory.mktemp("noisy") / "noisy_torque.npz")
 
 
 def test_a_split_written_for_simulation_takes_a_recording_as_it_is(noisy_torque_recording, caplog):
