@@ -10,7 +10,7 @@ from fdi import pipeline
 from fdi.sim import load_parameters, make_split, nominal_robot
 from fdi import robots
 from tests.pipeline.test_train import config
-from tests.sim.test_recorded_splits import write_csv, write_npz
+from tests.sim.test_recorded_splits import write_csv, write_noisy_torque_recording, write_npz
 
 pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"
 
@@ -46,7 +46,7 @@ def test_the_nominal_model_is_identified_from_the_recording(recordings, tmp_path
                             "robot.nominal.iterations=5")
     saved = json.loads((tmp_path / "run" / "identified_model.json").read_text())
     identified = metrics["nominal_identification"]
-    assert saved["errors"] == {k: identified[k] for k in ("before", "after")} and saved["split"] == "mlp"
+    assert {k: saved[k] for k in identified} == identified and saved["split"] == "mlp"
     # the objective decreased (on 60 noisy patterns of the nominal arm itself the fit can only
     # follow the noise: the rms error of a joint may rise while the normalised sum falls)
     assert saved["loss"][1] < saved["loss"][0] and identified["iterations"] <= 5
@@ -54,6 +54,23 @@ def test_the_nominal_model_is_identified_from_the_recording(recordings, tmp_path
     reference = load_parameters(tmp_path / "run" / "identified_model.json", robots.load("twolink"))
     for name, value in reference.parameters.items():
         assert torch.equal(getattr(model, name), value)
+
+
+def test_a_refused_identification_keeps_the_urdf_model_and_the_run_goes_on(tmp_path):
+    # the default config's scenario_val as it is (no `+`, its conditions and samples): calibrated
+    # on the unlabelled recording and identified from it; the fit predicts the torque worse
+    path, _, _ = write_noisy_torque_recording(tmp_path / "noisy_torque.npz")
+    cfg, metrics = finished(tmp_path, f"robot.data.scenario_val.recording={path}", "robot.nominal.identify=true",
+                            "robot.nominal.split=scenario_val", "robot.nominal.iterations=10",
+                            "evaluation.validation=scenario_val", "detector.calibration.enabled=true")
+    identified = metrics["nominal_identification"]
+    assert identified["accepted"] is False and identified["held_out"] == "1 of 4 runs held out"
+    assert identified["reason"].startswith("joint 'elbow': held-out torque rms error")
+    assert metrics["validation"]["split"] == "scenario_val" and "calibration" in metrics
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["nominal_identification"] == identified
+    model, urdf = nominal_robot(cfg["robot"], tmp_path / "run"), robots.load("twolink")
+    for name, value in urdf.parameters.items():
+        assert torch.equal(getattr(model, name), value), name
 
 
 def test_identification_needs_a_recorded_split(tmp_path):
