@@ -402,12 +402,18 @@ LAPACK_BATCH = 512
 
 def solve_spd(M: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """x with M x = b, M (n, n, B) symmetric positive definite, b (n, B), batch last."""
-    n, B = b.shape
-    if B <= LAPACK_BATCH:
+    if b.shape[1] <= LAPACK_BATCH:
         return torch.linalg.solve(M.permute(2, 0, 1), b.T).T
-    # Gauss-Jordan elimination of [M | b] without pivoting (M is positive definite). Step j drops
-    # the eliminated column j and leaves row j as the pivot row scaled to a unit pivot, so the last
-    # remaining column is x.
+    return eliminate(M, b)
+
+
+def eliminate(M: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """x with M x = b (M (n, n, B) symmetric positive definite, b (n, B)) by Gauss-Jordan elimination
+    in plain torch ops: fast on large batches, and traceable (the ONNX export's one-state solve)."""
+    n = b.shape[0]
+    # Elimination of [M | b] without pivoting (M is positive definite). Step j drops the eliminated
+    # column j and leaves row j as the pivot row scaled to a unit pivot, so the last remaining
+    # column is x.
     A = torch.cat((M, b[:, None]), 1)
     for j in range(n):
         pivot_row = A[j, 1:] / A[j, 0]
