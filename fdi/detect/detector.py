@@ -25,11 +25,8 @@ export share them.
 from __future__ import annotations
 
 import io
-import json
-import math
 import os
 import warnings
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +36,7 @@ from torch import nn
 
 from fdi import residuals
 from fdi.detect.monitor import Monitor
-from fdi.detect.program import ResidualStepProgram, StepProgram, batch_scores, fold_head
+from fdi.detect.program import ResidualStepProgram, StepProgram, fold_head, pattern_scores
 from fdi.detect.rule import NOT_ASSESSED, decide
 from fdi.detect.spec import FIELDS, DetectorSpec
 from fdi.files import write_atomic
@@ -50,7 +47,6 @@ from fdi.validation import DT_RTOL, as_tensor, check_joint_names, check_sample_p
 FORMAT = "fdi-detector"
 VERSION = 2      # 2: a spec and a residual generator of any kind; 1: the MLP's fields at the top level
 READS = (1, 2)
-EXPORT_META = "fdi_monitor.json"  # extra file in an exported program
 
 
 @dataclass(frozen=True)
@@ -181,11 +177,7 @@ class Detector(nn.Module):
         """Scores `(..., T−1, K)` and novelty `(..., T−1, n)` (|residual input|), NaN where not assessed."""
         fm = self.residual.feature_map(self.feature_scale)
         V, finite = self.residual.pattern_vectors(fm, q, qd, tau)
-        s = batch_scores(fold_head(fm, self.rbfn), V).reshape(*finite.shape, -1)
-        n = len(self.joints)
-        novelty = torch.addmm(fm.m0[:n], V, fm.M[:n].T).abs_().reshape(*finite.shape, n)
-        assessed = (finite & torch.isfinite(s).all(-1)).unsqueeze(-1)
-        return s.masked_fill_(~assessed, math.nan), novelty.masked_fill_(~assessed, math.nan)
+        return pattern_scores(fm, fold_head(fm, self.rbfn), V, finite)
 
     def alarms(self, scores: torch.Tensor, novelty: torch.Tensor | None = None) -> torch.Tensor:
         """The decision rule on scores `(..., T, n_faults)` (and, with the unknown-fault rule or the
@@ -275,29 +267,16 @@ class Detector(nn.Module):
         return Monitor(self.step_program(), self.alarm_names)
 
     def export(self, path: str | os.PathLike) -> Path:
-        """Write the monitor's step as a TorchScript program, loadable by `torch.jit.load` without fdi.
-
-        The program: `forward(q, qd, tau) -> int` (one sample, float tensors of shape (dof,); the
-        same codes as `Monitor.step`), `reset()`, attribute `scores` (the last step's outputs), and
-        `robot`, `dof`, `joints`, `joint_names`, `dt`, `faults`, `n_consecutive`, `threshold`;
-        the same as JSON in the extra file `fdi_monitor.json`. Written atomically.
-        torch 2.13 marks TorchScript deprecated (it still works): its DeprecationWarnings are
-        silenced here, since they would ask the caller to change code that is fdi's.
-        """
-        if not isinstance(self.residual, MLPResidual):
-            raise ValueError(f"export: a TorchScript program exists for the mlp residual generator only; a "
-                             f"{self.residual.kind!r} detector runs its dynamics in fdi (use Detector.monitor)")
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", r"`torch\.jit\.(script|save)` is deprecated", DeprecationWarning)
-            program = torch.jit.script(self.step_program())
-            buffer = io.BytesIO()
-            torch.jit.save(program, buffer, _extra_files={EXPORT_META: json.dumps(self._export_meta())})
-        return write_atomic(Path(path), buffer.getvalue())
-
-    def _export_meta(self) -> dict:
-        return {"format": "fdi-monitor-program", "version": VERSION, **self.spec.to_dict(),
-                "alarm_names": self.alarm_names,
-                "residual": self.residual.kind, "not_assessed": NOT_ASSESSED}
+        """Write the monitor's step as a program that runs without fdi or Python; the format is
+        chosen by the suffix: `.onnx`, an ONNX step function for onnxruntime (`fdi.detect.export`;
+        needs the `deploy` extra). Written atomically. ValueError for another suffix or a residual
+        generator the program cannot represent."""
+        path = Path(path)
+        if path.suffix != ".onnx":
+            raise ValueError(f"export: {path}: the suffix chooses the program's format, and fdi writes ONNX "
+                             f"(.onnx), not {path.suffix or 'a file without suffix'!r}")
+        from fdi.detect.export import export_onnx  # torch.onnx and onnx load only for an export
+        return export_onnx(self, path)
 
     # ----------------------------------------------------------------------------- file
     def to_dict(self) -> dict:
@@ -343,9 +322,9 @@ class Detector(nn.Module):
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"detector file not found: {path}")
-        if _is_export(path):
+        if path.suffix == ".onnx":
             raise ValueError(f"{path}: an exported monitor program (Detector.export), not a detector "
-                             "file; load it with torch.jit.load")
+                             "file; run it with onnxruntime")
         try:
             data = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as err:
@@ -365,10 +344,3 @@ def _nonfinite_samples(joints: list[int], q: torch.Tensor, qd: torch.Tensor, tau
     bad[..., :tau_bad.shape[-1]] |= tau_bad
     return bad
 
-
-def _is_export(path: Path) -> bool:
-    try:
-        with zipfile.ZipFile(path) as archive:
-            return any(name.endswith(f"extra/{EXPORT_META}") for name in archive.namelist())
-    except (zipfile.BadZipFile, OSError):
-        return False

@@ -1,8 +1,9 @@
 """The decision rule: fault k is declared once output k has stayed above a threshold for N samples.
 
-The rule is a recurrence on one run-length counter per output, so the batched form here and the
-one-sample-at-a-time `Monitor` give the same decisions by construction (`step_run_lengths`, and
-`step_decision`, the same recurrence on Python numbers for the Monitor's hot path).
+The rule is a recurrence on one run-length counter per output, so the batched form here, the
+ONNX export's step (`step_run_lengths` and `choose_alarm` on one pattern, `fdi.detect.export`) and
+the one-sample-at-a-time `Monitor` give the same decisions by construction (`step_decision`, the
+same recurrence on Python numbers for the Monitor's hot path).
 Declarations do not latch: `alarms[t] = k` while output k's current run is at least N long, which
 lets metrics tell a declaration's onset from its continuation.
 
@@ -50,7 +51,7 @@ def choose_alarm(run_lengths: torch.Tensor, scores: torch.Tensor, n_consecutive:
     return torch.where(ready.any(-1), masked.argmax(-1) + 1, 0)
 
 
-def step_run_lengths(run_lengths: torch.Tensor, scores: torch.Tensor, threshold: float) -> torch.Tensor:
+def step_run_lengths(run_lengths: torch.Tensor, scores: torch.Tensor, threshold: float | torch.Tensor) -> torch.Tensor:
     """One assessed sample of the recurrence: a run grows while its output stays above threshold
     (NaN resets)."""
     return torch.where(scores > threshold, run_lengths + 1, 0)
@@ -76,8 +77,7 @@ def step_decision(scores: list[float], run_lengths: list[int], n_consecutive: in
     """`decide` for one assessed sample on Python numbers, updating `run_lengths` (the K outputs',
     then, with the unknown-fault rule, the monitored joints') in place; returns the alarm code.
     `novelty` is read by the unknown-fault rule (`unknown_threshold` < inf) and the residual gate
-    (`residual_gate` > 0), and may be empty when both are off. TorchScript-compatible (the export
-    uses it)."""
+    (`residual_gate` > 0), and may be empty when both are off."""
     evident = residual_gate <= 0.0 or _reaches(novelty, residual_gate)
     alarm = _step_outputs(scores, run_lengths, 0, n_consecutive, threshold if evident else math.inf)
     if unknown_threshold < math.inf:
@@ -101,7 +101,8 @@ def _check_novelty(scores: torch.Tensor, novelty: torch.Tensor | None, needed_by
                          f"got {None if novelty is None else tuple(novelty.shape)}")
 
 
-def evident_scores(scores: torch.Tensor, novelty: torch.Tensor, residual_gate: float | None) -> torch.Tensor:
+def evident_scores(scores: torch.Tensor, novelty: torch.Tensor,
+                   residual_gate: float | torch.Tensor | None) -> torch.Tensor:
     """`scores` `(..., T, K)` with the patterns whose largest novelty `(..., T, n)` is below the
     residual gate set to 0 (below any threshold); NaN patterns stay NaN; as they are without a gate."""
     if residual_gate is None:

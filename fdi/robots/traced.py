@@ -8,6 +8,10 @@ path's RNEA/CRBA (`fdi.robots.dynamics`) on a batch of one, solves by eliminatio
 friction is the plant's smoothed law when `coulomb_velocity` > 0 (and the robot has Coulomb
 friction), else `Robot.friction`'s sign law. Constants come from the robot's current parameters,
 detached; the values match `Robot`'s to rounding (tests/robots/test_traced.py).
+
+Scalars that are not exact in float32 (h, h/6, the smoothing velocity) enter as float64 0-d
+tensors: the ONNX exporter writes a Python float as a float32 constant cast to the tensor's type,
+which rounded the RK4 prediction to ~1e-8 relative.
 """
 
 from __future__ import annotations
@@ -31,14 +35,15 @@ class OneState:
         self.armature = robot.armature.detach()
         self.viscous = robot.viscous.detach()
         coulomb = robot.coulomb.detach()
-        self.coulomb_velocity = finite_number("coulomb_velocity", coulomb_velocity, at_least=0, unit="rad/s")
+        velocity = finite_number("coulomb_velocity", coulomb_velocity, at_least=0, unit="rad/s")
+        self.coulomb_velocity = float64(velocity)
         self.has_coulomb = bool((coulomb != 0).any())
-        self.smooth = self.has_coulomb and self.coulomb_velocity > 0
+        self.smooth = self.has_coulomb and velocity > 0
         self.coulomb_positive, self.coulomb_negative = coulomb[:, 0], coulomb[:, 1]
         self.coulomb_mean, self.coulomb_skew = 0.5 * (coulomb[:, 0] - coulomb[:, 1]), 0.5 * (coulomb[:, 0] + coulomb[:, 1])
-        zero = torch.zeros(self.dof, 1, dtype=torch.float64)  # fills the gather-index cache before any tracing
-        dynamics.rnea_crba(self.tree, self.inertias, zero, zero, mass_matrix=True)
-        dynamics.rnea_crba(self.tree, self.inertias, zero, mass_matrix=True)
+        zero = torch.zeros(self.dof, 1, dtype=torch.float64)  # fill the tree's index cache before any tracing
+        for torques, mass_matrix in ((True, False), (False, True), (True, True)):
+            dynamics.rnea_crba(self.tree, self.inertias, zero, zero, torques=torques, mass_matrix=mass_matrix)
 
     def friction(self, qd: torch.Tensor) -> torch.Tensor:
         """τ_f(q̇): viscous plus Coulomb (smoothed by tanh(q̇/v), or the sign law)."""
@@ -72,14 +77,20 @@ class OneState:
     def step(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor, dt: float,
              substeps: int) -> tuple[torch.Tensor, torch.Tensor]:
         """(q, q̇) after `substeps` classical RK4 steps of dt / substeps with τ held."""
-        h = finite_number("dt", dt, above=0, unit="s") / integer("substeps", substeps, at_least=1)
+        step = finite_number("dt", dt, above=0, unit="s") / integer("substeps", substeps, at_least=1)
+        h, half, sixth = float64(step), float64(0.5 * step), float64(step / 6)
         for _ in range(substeps):
             a1 = self.acceleration(q, qd, tau)
-            v2 = qd + 0.5 * h * a1
-            a2 = self.acceleration(q + 0.5 * h * qd, v2, tau)
-            v3 = qd + 0.5 * h * a2
-            a3 = self.acceleration(q + 0.5 * h * v2, v3, tau)
+            v2 = qd + half * a1
+            a2 = self.acceleration(q + half * qd, v2, tau)
+            v3 = qd + half * a2
+            a3 = self.acceleration(q + half * v2, v3, tau)
             v4 = qd + h * a3
             a4 = self.acceleration(q + h * v3, v4, tau)
-            q, qd = q + (h / 6) * (qd + 2 * v2 + 2 * v3 + v4), qd + (h / 6) * (a1 + 2 * a2 + 2 * a3 + a4)
+            q, qd = q + sixth * (qd + 2 * v2 + 2 * v3 + v4), qd + sixth * (a1 + 2 * a2 + 2 * a3 + a4)
         return q, qd
+
+
+def float64(x: float) -> torch.Tensor:
+    """A Python float as a 0-d float64 tensor: a constant the ONNX exporter keeps in float64."""
+    return torch.tensor(x, dtype=torch.float64)

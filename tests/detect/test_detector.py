@@ -267,9 +267,6 @@ def test_load_refuses_missing_corrupt_and_foreign_files(detector, tmp_path):
         Detector.load(tmp_path / "shapes.pt")
     with pytest.raises(ValueError, match="a detector for robot 'synthetic', not 'puma560'"):
         Detector.load(good, robot="puma560")
-    exported = detector.export(tmp_path / "monitor.pt")
-    with pytest.raises(ValueError, match="an exported monitor program .* torch.jit.load"):
-        Detector.load(exported)
 
 
 def test_import_fdi_is_light_and_detector_is_importable_from_it():

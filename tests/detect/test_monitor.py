@@ -9,6 +9,7 @@ from fdi.detect.detector import Detector
 from fdi.detect.monitor import Monitor
 from fdi.detect.rule import NOT_ASSESSED
 from fdi.testing.synthetic import synthetic_detector, synthetic_recording
+from tests.detect.programs import run_program, session
 from tests.tolerances import ROUNDING, assert_clear_of_threshold, threshold_between
 
 
@@ -42,15 +43,14 @@ def test_monitor_agrees_with_detect_sample_by_sample(detector, recording, conver
 
 
 def assert_monitor_and_export_decide_as(d, batch, recording, tmp_path):
-    """The Monitor and the TorchScript export give `batch`'s alarms on every run of `recording`."""
-    exported = torch.jit.load(d.export(tmp_path / "monitor.pt"))
+    """The Monitor and the ONNX export give `batch`'s alarms on every run of `recording`."""
+    program = session(d.export(tmp_path / "monitor.onnx"))
     monitor = d.monitor()
     for b in range(recording["q"].shape[0]):
         q, qd, tau = (recording[k][b] for k in ("q", "qd", "tau"))
         codes, _ = stream(monitor, q, qd, tau)
         assert codes == batch.alarms[b].tolist()
-        exported.reset()
-        assert [exported(q[i], qd[i], tau[i]) for i in range(len(q))][1:] == codes
+        assert run_program(program, q.numpy(), qd.numpy(), tau.numpy())[0] == [0, *codes]
 
 
 def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detector, recording, tmp_path):
@@ -136,7 +136,7 @@ def test_reset_starts_over(detector, recording):
 def test_step_allocates_nothing_that_grows(detector, recording):
     q, qd, tau = (recording[k][1].numpy() for k in ("q", "qd", "tau"))
     monitor = detector.monitor()
-    buffers = [t.data_ptr() for t in (monitor._program.V, monitor._program.scores, monitor._program.z)]
+    buffers = [t.data_ptr() for t in (monitor._program.V, monitor._program.scores)]
     for i in range(50):
         monitor.step(q[i], qd[i], tau[i])
     with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU], profile_memory=True) as prof:
@@ -153,7 +153,7 @@ def test_step_allocates_nothing_that_grows(detector, recording):
     growth = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(start, "filename"))
     tracemalloc.stop()
     assert growth < 2048, f"{growth} bytes more after 20,000 steps"
-    assert buffers == [t.data_ptr() for t in (monitor._program.V, monitor._program.scores, monitor._program.z)]
+    assert buffers == [t.data_ptr() for t in (monitor._program.V, monitor._program.scores)]
 
 
 def test_bad_samples_raise_clear_errors(detector):

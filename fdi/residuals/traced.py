@@ -1,0 +1,148 @@
+"""The residual generators' one-sample step as torch ops on an explicit state, for the detector's
+ONNX export (`fdi.detect.export`); the third form of each generator, beside its batched
+`residuals`/`pattern_vectors` (`Detector.detect`) and its numpy `ResidualStream` (`Monitor`).
+
+A step maps (state, q, q̇, τ) of one sample (all joints, float64 `(dof,)`) to the next state, the
+pattern vector V `(d,)` of the pattern that the sample ends (what `pattern_vectors` gives `detect`
+for it) and whether the generator can assess that pattern (a bool tensor); the state is a float64
+vector, `reset_state` its value before the first sample. Nothing branches on data: a non-finite
+sample is replaced by zeros where it would enter the arithmetic and marked in the state, so that
+no NaN reaches the state and the step is one straight graph. The model-based steps run the
+nominal model's dynamics as traceable torch ops (`fdi.robots.traced.OneState`).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from fdi.residuals.base import DTYPE, FeatureMap, ResidualGenerator
+from fdi.residuals.hybrid import HybridResidual
+from fdi.residuals.mlp import MLPResidual, hidden_layers
+from fdi.residuals.model import ModelResidual
+from fdi.residuals.momentum import MomentumResidual
+from fdi.robots.traced import OneState, float64
+
+
+def _finite(*xs: torch.Tensor) -> torch.Tensor:
+    """A 0-d bool tensor: every value of every x is finite."""
+    ok = torch.isfinite(xs[0]).all()
+    for x in xs[1:]:
+        ok = ok & torch.isfinite(x).all()
+    return ok
+
+
+def _flag(ok: torch.Tensor) -> torch.Tensor:
+    """A 0-d bool as a state entry `(1,)` (1.0 or 0.0)."""
+    return ok.to(DTYPE).reshape(1)
+
+
+class GeneratorStep(nn.Module):
+    """Base: `joints` the monitored ones; subclasses set `reset_state` and implement `forward`."""
+
+    reset_state: list[float]
+
+    def __init__(self, joints: list[int]) -> None:
+        super().__init__()
+        self.index = torch.tensor(joints, dtype=torch.long)
+
+    def monitored(self, x: torch.Tensor) -> torch.Tensor:
+        return x.index_select(0, self.index)
+
+
+class MLPStep(GeneratorStep):
+    """The paper's MLP: state [previous sample finite, x(t−1) = (θ, θ̇, τ) of the monitored joints];
+    V = [h(x(t−1)), x(t−1), θ̇(t)] of the folded map (`fdi.residuals.mlp`)."""
+
+    def __init__(self, fm: FeatureMap) -> None:
+        super().__init__(fm.joints)
+        self.fm = fm
+        self.reset_state = [0.0] * (1 + 3 * len(fm.joints))
+
+    def forward(self, state: torch.Tensor, q: torch.Tensor, qd: torch.Tensor,
+                tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = torch.cat([self.monitored(q), self.monitored(qd), self.monitored(tau)])
+        ok = _finite(x)
+        previous = state[1:]
+        V = torch.cat([hidden_layers(self.fm, previous[None])[0], previous, self.monitored(qd)])
+        return torch.cat([_flag(ok), torch.where(ok, x, 0.0)]), V, state[0] > 0.5
+
+
+class MomentumStep(GeneratorStep):
+    """The momentum observer (`fdi.residuals.momentum`): state [previous sample usable, r, p, β]
+    (each `(dof,)`), p = M(q)q̇ and β = τ + Cᵀq̇ − g − τ_f of the previous sample; V = [r, θ̇(t)] of
+    the monitored joints. A non-finite sample restarts the observer (r = 0), as the stream does."""
+
+    def __init__(self, generator: MomentumResidual) -> None:
+        super().__init__(generator.joints)
+        self.dynamics = OneState(generator.model, generator.coulomb_velocity)
+        self.decay, self.dt = generator.decay.clone(), float64(generator.dt)
+        self.dof = generator.model.dof
+        self.reset_state = [0.0] * (1 + 3 * self.dof)
+
+    def forward(self, state: torch.Tensor, q: torch.Tensor, qd: torch.Tensor,
+                tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        n = self.dof
+        r, p_last, beta_last = state[1:1 + n], state[1 + n:1 + 2 * n], state[1 + 2 * n:]
+        state_ok, tau_ok = _finite(q, qd), _finite(tau)
+        q, qd0, tau = torch.where(state_ok, q, 0.0), torch.where(state_ok, qd, 0.0), torch.where(tau_ok, tau, 0.0)
+        dynamics = self.dynamics
+        p = dynamics.mass_matrix(q) @ qd0
+        beta = tau + (dynamics.coriolis_transpose(q, qd0) - dynamics.gravity(q) - dynamics.friction(qd0))
+        ok = (state[0] > 0.5) & state_ok
+        r = torch.where(ok, self.decay * r + (1 - self.decay) * ((p - p_last) / self.dt - beta_last), 0.0)
+        V = torch.cat([self.monitored(r), self.monitored(qd)])
+        return torch.cat([_flag(state_ok & tau_ok), r, p, beta]), V, ok
+
+
+class ModelStep(GeneratorStep):
+    """The nominal model's one-step prediction (`fdi.residuals.model`): state [previous sample
+    finite, θ̇ of the monitored joints it predicts for this sample]; V = [θ̇(t) − prediction, θ̇(t)]."""
+
+    def __init__(self, generator: ModelResidual) -> None:
+        super().__init__(generator.joints)
+        self.dynamics = OneState(generator.model, generator.coulomb_velocity)
+        self.dt, self.substeps = generator.dt, generator.substeps
+        self.reset_state = [0.0] * (1 + generator.n_joints)
+
+    def expect(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        """θ̇ of the monitored joints predicted one sample after the finite sample (q, q̇, τ)."""
+        return self.monitored(self.dynamics.step(q, qd, tau, self.dt, self.substeps)[1])
+
+    def forward(self, state: torch.Tensor, q: torch.Tensor, qd: torch.Tensor,
+                tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        ok = _finite(q, qd, tau)
+        expected = self.expect(*(torch.where(ok, x, 0.0) for x in (q, qd, tau)))
+        measured = self.monitored(qd)
+        V = torch.cat([measured - state[1:], measured])
+        return torch.cat([_flag(ok), torch.where(ok, expected, 0.0)]), V, state[0] > 0.5
+
+
+class HybridStep(ModelStep):
+    """`ModelStep` with the hybrid generator's learned correction added to the prediction."""
+
+    def __init__(self, generator: HybridResidual) -> None:
+        super().__init__(generator)
+        self.correction, self.weight, self.bias = generator.correction_map()
+
+    def expect(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([self.monitored(q), self.monitored(qd), self.monitored(tau)])
+        h = hidden_layers(self.correction, x[None])[0]
+        return super().expect(q, qd, tau) + (self.weight @ h + self.bias)
+
+
+def generator_step(generator: ResidualGenerator, fm: FeatureMap) -> GeneratorStep:
+    """The traced step of a generator (`fm` its feature map); ValueError for a generator class that
+    has none (any other class, subclasses of these included: their arithmetic may differ)."""
+    kind = type(generator)
+    if kind is MLPResidual:
+        return MLPStep(fm)
+    if kind is MomentumResidual:
+        return MomentumStep(generator)
+    if kind is ModelResidual:
+        return ModelStep(generator)
+    if kind is HybridResidual:
+        return HybridStep(generator)
+    raise ValueError(f"export: no exportable step for a {kind.__name__} residual generator (kind "
+                     f"{generator.kind!r}); the export covers the classes MLPResidual, ModelResidual, "
+                     "HybridResidual and MomentumResidual")

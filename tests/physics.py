@@ -1,0 +1,60 @@
+"""Small detectors with the model-based residual generators, on a short two-link simulation: shared
+by the tests of the streams (tests/residuals/test_streams.py) and of the export."""
+
+import warnings
+
+import torch
+
+from fdi import residuals, robots, sim
+from fdi.detect.detector import Detector
+from fdi.rbf import fit
+from fdi.residuals.mlp_network import ResidualMLP
+from tests.tolerances import threshold_between
+
+KINDS = ("model", "momentum", "hybrid")
+
+
+def twolink_runs() -> sim.Runs:
+    """Three closed-loop two-link runs of 60 samples: fault-free, joint 1 locked from sample 30, a
+    torque bias on joint 0 from sample 20."""
+    arm = robots.load("twolink")
+    start, goal = arm.poses["start"][None].expand(3, -1), arm.poses["end"][None].expand(3, -1)
+    with warnings.catch_warnings():  # a locked joint may saturate the controller: not what is tested here
+        warnings.simplefilter("ignore", UserWarning)
+        return sim.simulate(arm, sim.Quintic(start=start, goal=goal, duration=0.6), samples=60, dt=0.01,
+                            faults=[None, sim.LockedJoint(1, start=30), sim.TorqueBias(0, start=20, bias=3.0)])
+
+
+def generator_of(kind: str, arm: robots.Robot, runs: sim.Runs, substeps: int = 4) -> residuals.ResidualGenerator:
+    if kind == "model":
+        return residuals.ModelResidual([0, 1], arm, dt=0.01, substeps=substeps)
+    if kind == "momentum":
+        return residuals.MomentumResidual([0, 1], arm, dt=0.01, gain=30.0)
+    torch.manual_seed(0)  # an untrained correction: what is tested is that the paths compute it alike
+    mlp = ResidualMLP(2, hidden=5, predict_increment=False)
+    fault_free = runs.labels[0] == 0
+    x = torch.cat([runs.q[0, :-1], runs.qd[0, :-1], runs.tau[0]], -1)[fault_free]
+    mlp.fit_normalization(x.float(), 0.1 * runs.qd[0, 1:][fault_free].float())
+    return residuals.HybridResidual([0, 1], arm, dt=0.01, mlp=mlp.eval(), substeps=substeps)
+
+
+def physics_detector(kind: str, runs: sim.Runs, rule: str = "catalogue", substeps: int = 4) -> Detector:
+    """A two-link detector with the `kind` generator, its RBFN fitted (global ridge) on `runs`.
+    rule: "catalogue"; "unknown_rule" (the torque bias left out of the training targets, an
+    unknown-fault threshold among the residuals); "residual_gate" (a gate among them); substeps:
+    the RK4 steps per sample of the model and hybrid generators' prediction."""
+    unknown = rule == "unknown_rule"
+    generator = generator_of(kind, robots.load("twolink"), runs, substeps)
+    scale = torch.ones(4, dtype=torch.float64)
+    X = generator.features(runs.q, runs.qd, runs.tau, scale).reshape(-1, 4)
+    labels = runs.labels.reshape(-1)
+    keep = torch.isfinite(X).all(-1)
+    Y = torch.nn.functional.one_hot(labels, 3)[:, 1:].double()
+    if unknown:  # the torque bias as a fault outside what the RBFN learned: the rule must catch it
+        Y[:, 1] = 0.0
+    rbfn = fit(X[keep], Y[keep], X[keep].std(0), method="grr", centers=X[keep][::7])
+    return Detector(generator, rbfn, scale, robot="twolink", dof=2, joints=[0, 1], dt=0.01,
+                    faults=list(runs.fault_names[1:]), n_consecutive=2,
+                    unknown_threshold=threshold_between(X[keep][:, :2].abs(), 0.8, 0.95) if unknown else None,
+                    residual_gate=threshold_between(X[keep][:, :2].abs().amax(-1), 0.3, 0.7)
+                    if rule == "residual_gate" else None)
