@@ -4,8 +4,9 @@
 
 Per-step latency (median, p95, p99, µs) of `Monitor.step` for each residual generator on the Puma
 (mlp; model, hybrid and momentum, whose streams run the nominal model's dynamics of one state by
-`Robot.single()`), of `Monitor.step` with torch samples, of the exported TorchScript program
-(`Detector.export`, loaded by `torch.jit.load`), and, as the reference the monitor replaces, of
+`Robot.single()`), of `Monitor.step` with torch samples, of the exported ONNX program of the mlp
+and the momentum detector (`Detector.export`, one `InferenceSession.run` per step in onnxruntime on
+one intra-op thread, the state fed back), and, as the reference the monitor replaces, of
 `Detector.detect` on the last two samples. All are timed in interleaved blocks in one process, so
 they see the same machine load. Then `detect` throughput (samples/s) for 1, 64 and 1024 runs ×
 100 samples of the mlp detector.
@@ -23,14 +24,17 @@ has 1000 µs).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import onnxruntime as ort
 import torch
 
 from fdi import residuals, robots, sim
@@ -83,6 +87,20 @@ def physics_detector(kind: str, runs: sim.Runs) -> Detector:
                     faults=list(runs.fault_names[1:]), n_consecutive=3)
 
 
+def onnx_step(detector: Detector, path: Path) -> Callable:
+    """A step(q, qd, tau) -> code of `detector`'s exported program in onnxruntime on one thread,
+    keeping the state between calls (what a control loop embedding the program does)."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    session = ort.InferenceSession(str(detector.export(path)), options, providers=["CPUExecutionProvider"])
+    state = [np.array(json.loads(session.get_modelmeta().custom_metadata_map["fdi.reset_state"]))]
+
+    def step(q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> int:
+        state[0], code, _ = session.run(None, {"state": state[0], "q": q, "qd": qd, "tau": tau})
+        return int(code)
+    return step
+
+
 def latencies(steppers: dict, steps: int, block: int = 500) -> dict[str, np.ndarray]:
     """Per-call times (µs) of each stepper on its inputs, in alternating blocks."""
     times = {name: [] for name in steppers}
@@ -110,7 +128,7 @@ def main() -> None:
     print(f"detector: {args.detector or 'synthetic Puma-sized'}: robot {detector.robot}, dof {detector.dof}, "
           f"joints {detector.joints}, MLP {sizes}, RBFN {rbfn.n_inputs} inputs / {rbfn.n_centers} centres / "
           f"{rbfn.n_outputs} outputs, N = {detector.n_consecutive}")
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread, "
+    print(f"torch {torch.__version__}, onnxruntime {ort.__version__}, {torch.get_num_threads()} thread, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
           f"load average before: {os.getloadavg()[0]:.2f}")
 
@@ -121,24 +139,21 @@ def main() -> None:
     windows = [(q[i - 1:i + 1], qd[i - 1:i + 1], tau[i - 1:i + 1]) for i in range(1, len(q))]
 
     monitor = detector.monitor()
-    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit.load is deprecated in 2.13
-        program = torch.jit.load(detector.export(Path(tmp) / "monitor.pt"))
-    for sample in torch_samples[:50]:  # TorchScript's profiling executor optimises on the first calls
-        program(*sample)
     runs = puma_runs()
-    physics = {}
-    for kind in ("model", "hybrid", "momentum"):
-        physics[kind] = (physics_detector(kind, runs).monitor().step,
-                         [(runs.q[b, t].numpy(), runs.qd[b, t].numpy(), runs.tau[b, min(t, runs.tau.shape[1] - 1)].numpy())
-                          for b in range(runs.batch) for t in range(runs.q.shape[1])])
+    puma_samples = [(runs.q[b, t].numpy(), runs.qd[b, t].numpy(), runs.tau[b, min(t, runs.tau.shape[1] - 1)].numpy())
+                    for b in range(runs.batch) for t in range(runs.q.shape[1])]
+    physics = {kind: physics_detector(kind, runs) for kind in ("model", "hybrid", "momentum")}
+    with tempfile.TemporaryDirectory() as tmp:
+        exported = {"mlp": onnx_step(detector, Path(tmp) / "mlp.onnx"),
+                    "momentum": onnx_step(physics["momentum"], Path(tmp) / "momentum.onnx")}
     steppers = {
         "Monitor.step, mlp": (monitor.step, numpy_samples),
-        "Monitor.step, model": physics["model"],
-        "Monitor.step, hybrid": physics["hybrid"],
-        "Monitor.step, momentum": physics["momentum"],
+        "Monitor.step, model": (physics["model"].monitor().step, puma_samples),
+        "Monitor.step, hybrid": (physics["hybrid"].monitor().step, puma_samples),
+        "Monitor.step, momentum": (physics["momentum"].monitor().step, puma_samples),
         "Monitor.step, mlp, torch samples": (monitor.step, torch_samples),
-        "exported program (torch.jit.load), mlp": (program, torch_samples),
+        "exported program (onnxruntime, 1 thread), mlp": (exported["mlp"], numpy_samples),
+        "exported program (onnxruntime, 1 thread), momentum": (exported["momentum"], puma_samples),
         "reference: detect() on the last 2 samples, mlp": (detector.detect, windows),
     }
     with warnings.catch_warnings():  # default grad mode, as in a user's loop

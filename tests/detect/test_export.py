@@ -15,12 +15,12 @@ from fdi.detect.detector import Detector
 from fdi.residuals import MLPResidual
 from tests.detect.programs import run_program, session
 from tests.physics import KINDS, physics_detector, twolink_runs
-from tests.tolerances import assert_clear_of_threshold
+from tests.tolerances import ROUNDING, assert_clear_of_threshold
 
-# The program runs detect's batched arithmetic on one pattern, with the model-based generators'
-# dynamics as torch ops where detect runs compiled kernels: scores agree to rounding, carried by
-# the observer's division by dt and the RBFN; measured below 1e-13 on these detectors.
-SCORES_ATOL = 1e-9
+# The program runs detect's batched arithmetic on one pattern (other kernels, in onnxruntime), with
+# the model-based generators' dynamics as graph ops where detect runs compiled kernels: scores agree
+# to rounding (max |difference| 1.1e-14 on these detectors, NaN samples included).
+SCORES_ATOL = ROUNDING
 
 # Runs in a fresh interpreter where importing fdi or torch fails, so stepping the program proves it
 # needs onnxruntime, numpy and json alone.
