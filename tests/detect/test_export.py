@@ -113,8 +113,11 @@ def test_metadata_travels_with_the_program(detector, exported):
     # [started, 2 run lengths, previous sample finite, x(t−1) of 2 joints]
     assert meta["fdi.reset_state"] == [0.0] * 10
     program = session(exported)
-    assert [i.name for i in program.get_inputs()] == ["state", "q", "qd", "tau"]
-    assert [o.name for o in program.get_outputs()] == ["next_state", "code", "scores"]
+    assert [(i.name, i.type, i.shape) for i in program.get_inputs()] == [
+        ("state", "tensor(double)", [10]), ("q", "tensor(double)", [3]), ("qd", "tensor(double)", [3]),
+        ("tau", "tensor(double)", [3])]
+    assert [(o.name, o.type, o.shape) for o in program.get_outputs()] == [
+        ("next_state", "tensor(double)", [10]), ("code", "tensor(int64)", []), ("scores", "tensor(double)", [2])]
     assert [p.name for p in exported.parent.iterdir()] == ["monitor.onnx"]  # written atomically, no temp file
 
 
