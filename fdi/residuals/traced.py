@@ -86,9 +86,8 @@ class MomentumStep(GeneratorStep):
         r, p_last, beta_last = state[1:1 + n], state[1 + n:1 + 2 * n], state[1 + 2 * n:]
         state_ok, tau_ok = _finite(q, qd), _finite(tau)
         q, qd0, tau = torch.where(state_ok, q, 0.0), torch.where(state_ok, qd, 0.0), torch.where(tau_ok, tau, 0.0)
-        dynamics = self.dynamics
-        p = dynamics.mass_matrix(q) @ qd0
-        beta = tau + (dynamics.coriolis_transpose(q, qd0) - dynamics.gravity(q) - dynamics.friction(qd0))
+        p, drift = self.dynamics.momentum_terms(q, qd0)
+        beta = tau + drift
         ok = (state[0] > 0.5) & state_ok
         r = torch.where(ok, self.decay * r + (1 - self.decay) * ((p - p_last) / self.dt - beta_last), 0.0)
         V = torch.cat([self.monitored(r), self.monitored(qd)])

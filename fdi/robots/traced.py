@@ -24,7 +24,8 @@ from fdi.validation import finite_number, integer
 
 
 class OneState:
-    """M(q), g(q), Cᵀq̇, friction, forward dynamics and RK4 steps of one float64 state `(dof,)`."""
+    """Cᵀq̇, friction, the momentum observer's terms, forward dynamics and RK4 steps of one float64
+    state `(dof,)`."""
 
     def __init__(self, robot: Robot, coulomb_velocity: float = 0.0) -> None:
         robot = robot if robot.dtype == torch.float64 and robot.device.type == "cpu" else robot.to(torch.float64, "cpu")
@@ -41,9 +42,10 @@ class OneState:
         self.smooth = self.has_coulomb and velocity > 0
         self.coulomb_positive, self.coulomb_negative = coulomb[:, 0], coulomb[:, 1]
         self.coulomb_mean, self.coulomb_skew = 0.5 * (coulomb[:, 0] - coulomb[:, 1]), 0.5 * (coulomb[:, 0] + coulomb[:, 1])
-        zero = torch.zeros(self.dof, 1, dtype=torch.float64)  # fill the tree's index cache before any tracing
-        for torques, mass_matrix in ((True, False), (False, True), (True, True)):
-            dynamics.rnea_crba(self.tree, self.inertias, zero, zero, torques=torques, mass_matrix=mass_matrix)
+        # the one pass used here (torques and M) fills the tree's index cache before any tracing, so
+        # that no traced tensor lands in the cache the robot shares
+        zero = torch.zeros(self.dof, 1, dtype=torch.float64)
+        dynamics.rnea_crba(self.tree, self.inertias, zero, zero, mass_matrix=True)
 
     def friction(self, qd: torch.Tensor) -> torch.Tensor:
         """τ_f(q̇): viscous plus Coulomb (smoothed by tanh(q̇/v), or the sign law)."""
@@ -55,18 +57,15 @@ class OneState:
             return tau + s * (self.coulomb_mean + self.coulomb_skew * s)
         return tau + torch.where(qd > 0, self.coulomb_positive, torch.where(qd < 0, self.coulomb_negative, 0.0))
 
-    def mass_matrix(self, q: torch.Tensor) -> torch.Tensor:
-        """M(q) `(dof, dof)`, armature on the diagonal."""
-        M = dynamics.rnea_crba(self.tree, self.inertias, q[:, None], torques=False, mass_matrix=True)[1][:, :, 0]
-        return M + torch.diag(self.armature)
-
-    def gravity(self, q: torch.Tensor) -> torch.Tensor:
-        """g(q) `(dof,)`."""
-        return dynamics.rnea_crba(self.tree, self.inertias, q[:, None])[0][:, 0]
-
     def coriolis_transpose(self, q: torch.Tensor, qd: torch.Tensor) -> torch.Tensor:
         """C(q, q̇)ᵀq̇ `(dof,)` (`Robot.coriolis_transpose`)."""
         return dynamics.coriolis_transpose(self.tree, self.inertias, q[:, None], qd[:, None])[:, 0]
+
+    def momentum_terms(self, q: torch.Tensor, qd: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """p = M(q)q̇ and Cᵀq̇ − g − τ_f `(dof,)` (`SingleDynamics.momentum_terms`), M and g from one pass."""
+        g, M = dynamics.rnea_crba(self.tree, self.inertias, q[:, None], mass_matrix=True)
+        p = (M[:, :, 0] + torch.diag(self.armature)) @ qd
+        return p, self.coriolis_transpose(q, qd) - g[:, 0] - self.friction(qd)
 
     def acceleration(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
         """q̈ = M⁻¹(τ − C q̇ − g − τ_f) `(dof,)`."""

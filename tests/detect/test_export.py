@@ -96,9 +96,10 @@ def test_physics_programs_take_detects_decisions(kind, runs, tmp_path):
     detector = physics_detector(kind, runs, "unknown_rule" if kind == "momentum" else "catalogue", substeps=2)
     q, qd, tau = runs.q.clone(), runs.qd.clone(), runs.tau.clone()
     qd[2, 40, 0] = math.nan  # a dropped sample: two patterns not assessed, then the generator goes on
+    tau[0, 25, 1] = math.nan  # a dropped torque: the pattern it drives is not assessed
     batch = assert_program_decides_as_detect(detector, session(detector.export(tmp_path / "monitor.onnx")),
                                              q, qd, tau)
-    assert int(batch.not_assessed[2].sum()) == 2 and bool((batch.alarms[1:] > 0).any())
+    assert batch.not_assessed.sum(-1).tolist() == [1, 0, 2] and bool((batch.alarms[1:] > 0).any())
     if kind == "momentum":
         assert bool((batch.alarms > len(detector.faults)).any())  # the unknown-fault rule fired
 

@@ -26,10 +26,13 @@ def test_one_state_terms_match_the_robot(robot):
     one = OneState(robot)
     q, qd, _, tau = random_states(robot, 8, seed=30)
     qd[0, :2] = 0.0   # the sign law at rest
-    for name, args in (("mass_matrix", (q,)), ("gravity", (q,)), ("coriolis_transpose", (q, qd)),
-                       ("friction", (qd,)), ("forward_dynamics", (q, qd, tau))):
+    for name, args in (("coriolis_transpose", (q, qd)), ("friction", (qd,)), ("forward_dynamics", (q, qd, tau))):
         ours = stacked(one.acceleration if name == "forward_dynamics" else getattr(one, name), *args)
         assert_rel(ours, getattr(robot, name)(*args), rtol=REORDERED_RTOL, what=name)
+    p = torch.einsum("bij,bj->bi", robot.mass_matrix(q), qd)
+    drift = robot.coriolis_transpose(q, qd) - robot.gravity(q) - robot.friction(qd)
+    for k, (expected, what) in enumerate(((p, "p = M(q)q̇"), (drift, "Cᵀq̇ − g − τ_f"))):
+        assert_rel(stacked(lambda *x: one.momentum_terms(*x)[k], q, qd), expected, rtol=REORDERED_RTOL, what=what)
 
 
 def test_one_state_smoothed_friction_and_rk4_match_the_plant(robot):
