@@ -47,7 +47,12 @@ class GeneratorStep(nn.Module):
         self.index = torch.tensor(joints, dtype=torch.long)
 
     def monitored(self, x: torch.Tensor) -> torch.Tensor:
+        """The monitored joints' entries of an all-joints vector."""
         return x.index_select(0, self.index)
+
+    def monitored_sample(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        """x = (θ, θ̇, τ) of the monitored joints `(3n,)`, an MLP's input."""
+        return torch.cat([self.monitored(q), self.monitored(qd), self.monitored(tau)])
 
 
 class MLPStep(GeneratorStep):
@@ -61,7 +66,7 @@ class MLPStep(GeneratorStep):
 
     def forward(self, state: torch.Tensor, q: torch.Tensor, qd: torch.Tensor,
                 tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        x = torch.cat([self.monitored(q), self.monitored(qd), self.monitored(tau)])
+        x = self.monitored_sample(q, qd, tau)
         ok = _finite(x)
         previous = state[1:]
         V = torch.cat([hidden_layers(self.fm, previous[None])[0], previous, self.monitored(qd)])
@@ -125,8 +130,7 @@ class HybridStep(ModelStep):
         self.correction, self.weight, self.bias = generator.correction_map()
 
     def expect(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([self.monitored(q), self.monitored(qd), self.monitored(tau)])
-        h = hidden_layers(self.correction, x[None])[0]
+        h = hidden_layers(self.correction, self.monitored_sample(q, qd, tau)[None])[0]
         return super().expect(q, qd, tau) + (self.weight @ h + self.bias)
 
 
