@@ -12,7 +12,9 @@ import pytest
 import torch
 
 from fdi.detect.detector import Detector
+from fdi.rbf import fit
 from fdi.residuals import MLPResidual
+from fdi.testing.synthetic import synthetic_recording
 from tests.detect.programs import run_program, session
 from tests.physics import KINDS, physics_detector, twolink_runs
 from tests.tolerances import ROUNDING, assert_clear_of_threshold
@@ -83,6 +85,20 @@ def test_mlp_program_takes_detects_decisions_through_nonfinite_samples(detector,
     monitor = detector.monitor()
     codes, _ = run_program(session(exported), q[1].numpy(), qd[1].numpy(), tau[1].numpy())
     assert codes == [monitor.step(q[1, t], qd[1, t], tau[1, t]) for t in range(q.shape[1])]
+
+
+def test_gaussian_units_with_offset(detector, recording, tmp_path):
+    """The other RBFN form the head folds (exp units, an output offset), refitted on new runs."""
+    train = synthetic_recording(detector, [0, 1, 2] * 3, 60, onset=20, seed=11)
+    X = detector.features(train["q"], train["qd"], train["tau"]).reshape(-1, 4)
+    Y = torch.nn.functional.one_hot(train["labels"].reshape(-1), 3)[:, 1:].double()
+    centers = X[torch.randperm(len(X), generator=torch.Generator().manual_seed(3))[:30]]
+    rbfn = fit(X, Y, torch.tensor([2.0, 2.0, 10.0, 10.0], dtype=torch.float64), method="grr", centers=centers,
+               basis="gaussian", bias=True)
+    gaussian = Detector(detector.residual, rbfn, detector.feature_scale, detector.spec)
+    q, qd, tau = with_nonfinite(recording)
+    batch = assert_program_decides_as_detect(gaussian, session(gaussian.export(tmp_path / "monitor.onnx")), q, qd, tau)
+    assert bool((batch.alarms == 1).any()) and bool((batch.alarms == 2).any())
 
 
 @pytest.fixture(scope="module")
