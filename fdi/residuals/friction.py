@@ -74,8 +74,8 @@ class FrictionBand:
 
     def apply(self, r: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
         """The transformed residuals `(..., n)` of residuals r and pattern speeds `(..., n)`."""
-        rest = torch.tensor(self.rest, dtype=r.dtype)
-        b = rest * torch.exp(-(speed / self.velocity) ** 2)
+        rest, velocity = torch.tensor(self.rest, dtype=r.dtype), torch.tensor(self.velocity, dtype=r.dtype)
+        b = rest * torch.exp(-(speed / velocity) ** 2)  # tensors: an exported graph keeps them float64
         if self.mode == "deadzone":
             return r - torch.maximum(torch.minimum(r, b), -b)
         motion = torch.tensor(self.motion, dtype=r.dtype)
