@@ -38,6 +38,7 @@ import torch
 from torch import nn
 
 from fdi import residuals
+from fdi.detect.fleet import Fleet
 from fdi.detect.monitor import Monitor
 from fdi.detect.program import ResidualStepProgram, StepProgram, batch_scores, fold_head
 from fdi.detect.rule import NOT_ASSESSED, decide
@@ -273,6 +274,11 @@ class Detector(nn.Module):
         It is a snapshot: later changes to this detector's weights do not reach it."""
         self.check_recording(dt=dt, joint_names=joint_names, dt_rtol=dt_rtol)
         return Monitor(self.step_program(), self.alarm_names)
+
+    def fleet(self, arms: int) -> Fleet:
+        """A `Fleet` stepping `arms` arms at once, each with the state of its own `Monitor`; a snapshot
+        like `monitor()`."""
+        return Fleet(self, arms)
 
     def export(self, path: str | os.PathLike) -> Path:
         """Write the monitor's step as a TorchScript program, loadable by `torch.jit.load` without fdi.

@@ -44,9 +44,9 @@ def generator_of(kind: str, arm: robots.Robot, runs) -> residuals.ResidualGenera
     return residuals.HybridResidual([0, 1], arm, dt=0.01, mlp=mlp.eval())
 
 
-@pytest.mark.parametrize("rule", ["catalogue", "unknown_rule", "residual_gate"])
-@pytest.mark.parametrize("kind", ["model", "momentum", "momentum_band", "hybrid"])
-def test_monitor_matches_detect(kind, rule, runs):
+def detector_of(kind: str, rule: str, runs) -> Detector:
+    """A two-link detector with generator `kind`, its RBFN fitted on `runs`' features; `rule`:
+    "catalogue", "unknown_rule" (the torque bias left out of the RBFN's targets) or "residual_gate"."""
     unknown = rule == "unknown_rule"
     arm = robots.load("twolink")
     generator = generator_of(kind, arm, runs)
@@ -59,11 +59,18 @@ def test_monitor_matches_detect(kind, rule, runs):
         Y[:, 1] = 0.0
     radii = X[keep].std(0)
     rbfn = fit(X[keep], Y[keep], radii, method="grr", centers=X[keep][::7])
-    detector = Detector(generator, rbfn, scale, robot="twolink", dof=2, joints=[0, 1], dt=0.01,
-                        faults=list(runs.fault_names[1:]), n_consecutive=2,
-                        unknown_threshold=threshold_between(X[keep][:, :2].abs(), 0.8, 0.95) if unknown else None,
-                        residual_gate=threshold_between(X[keep][:, :2].abs().amax(-1), 0.3, 0.7)
-                        if rule == "residual_gate" else None)
+    return Detector(generator, rbfn, scale, robot="twolink", dof=2, joints=[0, 1], dt=0.01,
+                    faults=list(runs.fault_names[1:]), n_consecutive=2,
+                    unknown_threshold=threshold_between(X[keep][:, :2].abs(), 0.8, 0.95) if unknown else None,
+                    residual_gate=threshold_between(X[keep][:, :2].abs().amax(-1), 0.3, 0.7)
+                    if rule == "residual_gate" else None)
+
+
+@pytest.mark.parametrize("rule", ["catalogue", "unknown_rule", "residual_gate"])
+@pytest.mark.parametrize("kind", ["model", "momentum", "momentum_band", "hybrid"])
+def test_monitor_matches_detect(kind, rule, runs):
+    unknown = rule == "unknown_rule"
+    detector = detector_of(kind, rule, runs)
     q, qd, tau = runs.q.clone(), runs.qd.clone(), runs.tau.clone()
     qd[2, 40, 0] = math.nan  # a dropped sample: two patterns not assessed, then the stream goes on
     batch = detector.detect(q, qd, tau)
