@@ -30,8 +30,9 @@ import torch
 
 from fdi.detect.program import DTYPE, batch_scores, fold_head
 from fdi.detect.rule import NOT_ASSESSED, choose_alarm, evident_scores, step_run_lengths
-from fdi.residuals import MomentumResidual, ResidualGenerator, columns
+from fdi.residuals import MLPResidual, MomentumResidual, ResidualGenerator, columns
 from fdi.residuals.base import FeatureMap
+from fdi.residuals.mlp import hidden_layers
 from fdi.residuals.physics import finite_rows, zero_nonfinite
 from fdi.validation import as_tensor, integer
 
@@ -61,8 +62,27 @@ class ArmRows:
             getattr(self, name)[rows] = fresh
 
 
+class MLPPatterns:
+    """The paper's MLP generator's pattern vectors V = [h, x(t−1), θ̇(t)] (`MLPResidual.pattern_vectors`),
+    each arm's previous x = (θ, θ̇, τ) of the monitored joints kept: h of the folded hidden layers."""
+
+    def __init__(self, fm: FeatureMap, arms: int) -> None:
+        self.fm, self.joints, self.n = fm, columns(fm.joints), len(fm.joints)
+        self.state = ArmRows(arms, x=((3 * self.n,), DTYPE, math.nan), x_ok=((), torch.bool, False))
+
+    def vectors(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """V `(B, d)` of the patterns ending at this sample, and whether each is assessable `(B,)`."""
+        s, J, n = self.state, self.joints, self.n
+        x = torch.cat([q[:, J], qd[:, J], tau[:, J]], -1)
+        qd_now = x[:, n:2 * n]
+        V = torch.cat([hidden_layers(self.fm, s.x), s.x, qd_now], -1)
+        ok = s.x_ok & torch.isfinite(qd_now).all(-1)
+        s.x, s.x_ok = x, torch.isfinite(x).all(-1)
+        return V, ok
+
+
 class WindowPatterns:
-    """Pattern vectors of a generator without state across samples (mlp, model, hybrid): its
+    """Pattern vectors of a generator without state across samples (model, hybrid): its
     `pattern_vectors` on the window of each arm's previous and current sample."""
 
     def __init__(self, generator: ResidualGenerator, fm: FeatureMap, arms: int, dof: int) -> None:
@@ -132,7 +152,9 @@ class Fleet:
         self._fm = generator.feature_map(detector.feature_scale)
         self._head = fold_head(self._fm, detector.rbfn)
         self._n = len(spec.joints)
-        if isinstance(generator, MomentumResidual):
+        if isinstance(generator, MLPResidual):
+            self._patterns = MLPPatterns(self._fm, arms)
+        elif isinstance(generator, MomentumResidual):
             self._patterns = MomentumPatterns(generator, arms)
         else:
             self._patterns = WindowPatterns(generator, self._fm, arms, self.dof)
