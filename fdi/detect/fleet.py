@@ -148,9 +148,10 @@ class Fleet:
         self.dof, self.faults, self.alarm_names = spec.dof, tuple(spec.faults), tuple(spec.alarm_names)
         self.n_consecutive, self.threshold = spec.n_consecutive, spec.threshold
         self.unknown_threshold, self.residual_gate = spec.unknown_threshold, spec.residual_gate
-        generator = copy.deepcopy(detector.residual).eval()  # the snapshot: later training does not reach it
+        # copies: the folded constants may be views of the modules' tensors, which later training changes
+        generator = copy.deepcopy(detector.residual).eval()
         self._fm = generator.feature_map(detector.feature_scale)
-        self._head = fold_head(self._fm, detector.rbfn)
+        self._head = fold_head(self._fm, copy.deepcopy(detector.rbfn))
         self._n = len(spec.joints)
         if isinstance(generator, MLPResidual):
             self._patterns = MLPPatterns(self._fm, arms)
@@ -218,6 +219,8 @@ class Fleet:
         """Decide on one sample of every arm, rows in the order of `ids` (tau held over the interval
         that follows); returns the codes `(B,)` int64."""
         q, qd, tau = self._samples("q", q), self._samples("qd", qd), self._samples("tau", tau)
+        if not len(self._ids):  # spares the generators an empty batch
+            return np.zeros(0, dtype=np.int64)
         s = self._state
         V, ok = self._patterns.vectors(q, qd, tau)
         scores = batch_scores(self._head, V)

@@ -1,6 +1,7 @@
 """`Fleet` (many arms per step) against one `Monitor` per arm: the same codes, scores to rounding,
 for every generator kind and rule, non-finite samples, arms joining, leaving and reset."""
 
+import copy
 import math
 from dataclasses import replace
 
@@ -140,7 +141,18 @@ def test_momentum_arms_join_leave_and_reset_like_fresh_monitors(runs):  # noqa: 
     schedule_matches_monitors(d, *with_nonfinite(runs.q, runs.qd, runs.tau))
 
 
-def test_fleet_is_a_snapshot_and_removed_arms_are_gone(detector, recording):
+def test_fleet_is_a_snapshot_of_the_detector(detector, recording):
+    d = copy.deepcopy(detector)
+    fleet, monitor = d.fleet(1), d.monitor()
+    with torch.no_grad():
+        d.rbfn.weights.zero_()
+        d.residual.mlp.net[0].weight.zero_()
+    q, qd, tau = (recording[k][3] for k in ("q", "qd", "tau"))
+    codes = [fleet.step(q[t:t + 1], qd[t:t + 1], tau[t:t + 1])[0] for t in range(len(q))]
+    assert codes == [monitor.step(q[t], qd[t], tau[t]) for t in range(len(q))] and max(codes) > 0
+
+
+def test_removed_arms_are_gone(detector, recording):
     q, qd, tau = (recording[k][:, 0] for k in ("q", "qd", "tau"))
     fleet = detector.fleet(4)
     fleet.remove([1, 3])
@@ -150,6 +162,12 @@ def test_fleet_is_a_snapshot_and_removed_arms_are_gone(detector, recording):
     with pytest.raises(ValueError, match=r"arm ids \[7\] are not in the fleet"):
         fleet.remove([0, 7])
     assert fleet.ids == [0, 2]  # a failed removal removes nothing
+    fleet.step(q[:2], qd[:2], tau[:2])
+    fleet.step(q[:2], qd[:2], tau[:2])
+    assert fleet.scores.isfinite().all()
+    fleet.reset()
+    assert fleet.step(q[:2], qd[:2], tau[:2]).tolist() == [0, 0] and fleet.scores.isnan().all()
+    assert fleet.run_lengths.eq(0).all()
     fleet.remove(fleet.ids)
     assert fleet.step(q[:0], qd[:0], tau[:0]).shape == (0,)
 
