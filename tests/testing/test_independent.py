@@ -1,0 +1,81 @@
+"""The independent MuJoCo plant (fdi/testing/independent.py): its rigid-body dynamics are fdi's and
+pinocchio's, its dry friction sticks below the frictionloss level and slips above, a locked joint
+stays put, and its runs make recordings that `fdi.sim.read_recording` reads back."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from fdi import robots
+from fdi.robots.model import ASSETS
+from fdi.sim import ComputedTorque, LockedJoint, Quintic, TorqueBias, read_recording
+from fdi.testing.independent import closed_loop, mujoco_arm, write_recording
+from tests.robots.support import Pinocchio, assert_rel, random_states
+
+pytest.importorskip("pinocchio")
+
+
+@pytest.mark.parametrize("name", ["twolink", "puma560"])
+def test_rigid_body_dynamics_match_fdi_and_pinocchio(name):
+    """M(q) (armature included) and C(q, q̇)q̇ + g(q) at random states: the URDF's inertias reach
+    MuJoCo exactly, though its compiler refuses the Puma's as they are."""
+    robot = robots.load(name, friction=False)
+    model = mujoco_arm(robot, np.zeros(robot.dof))
+    data = mujoco.MjData(model)
+    q, qd, _, _ = random_states(robot, 6, seed=11)
+    M, bias = np.zeros((6, robot.dof, robot.dof)), np.zeros((6, robot.dof))
+    for b in range(6):
+        data.qpos[:], data.qvel[:] = q[b].numpy(), qd[b].numpy()
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, M[b])
+        bias[b] = data.qfrc_bias
+    reference = Pinocchio(ASSETS / f"{name}.urdf", robot)
+    for expected, what in ((robot.mass_matrix(q), "M vs fdi"), (reference.mass_matrix(q), "M vs pinocchio")):
+        assert_rel(M, expected, rtol=1e-10, what=what)
+    for expected, what in ((robot.bias(q, qd), "bias vs fdi"), (reference.rnea(q, qd, torch.zeros_like(q)),
+                                                                 "bias vs pinocchio")):
+        assert_rel(bias, expected, rtol=1e-10, what=what)
+
+
+@pytest.mark.parametrize("ratio, moves", [(0.9, False), (1.1, True)])
+def test_puma_sticks_below_its_frictionloss(ratio, moves):
+    """Gravity compensated at the start pose, every joint pushed at `ratio` × its frictionloss for 1 s."""
+    robot = robots.load("puma560")
+    levels = robot.coulomb.abs().mean(1).numpy()
+    model = mujoco_arm(robot, levels)
+    data = mujoco.MjData(model)
+    q0 = np.array([0.0, 0.5, -1.0, 0.0, 0.3, 0.0])
+    data.qpos[:] = q0
+    mujoco.mj_forward(model, data)
+    data.qfrc_applied[:] = data.qfrc_bias + ratio * levels * np.array([1, 1, 1, -1, 1, 1])
+    mujoco.mj_step(model, data, nstep=1000)
+    travel = np.abs(data.qpos - q0)
+    assert travel.max() > 1e-2 if moves else travel.max() < 1e-4, travel
+
+
+def test_closed_loop_runs_and_their_recordings(tmp_path):
+    """Two-link arm, 60 samples: a fault-free run, a locked shoulder and a biased elbow from sample
+    10, all with the same motion and noise seed. Before the onset the runs are the same; the locked
+    joint stays where it was; the recording reads back as written."""
+    robot = robots.load("twolink")
+    model = mujoco_arm(robot, [1.0, 0.5])
+    start, goal = robot.poses["start"][None].repeat(3, 1), robot.poses["end"][None].repeat(3, 1)
+    controller = ComputedTorque(robot, kp=64.0, kd=16.0)
+    faults = [None, LockedJoint(0, start=10), TorqueBias(1, start=10, bias=2.0)]
+    runs = closed_loop(model, controller, Quintic(start, goal, duration=0.5), 60, 0.01, faults, [7, 7, 7],
+                       noise=(1e-3, 1e-2))
+    assert runs.q.shape == (3, 61, 2) and runs.tau.shape == (3, 60, 2)
+    assert runs.active[0].sum() == 0 and runs.active[1:, 10:].all() and not runs.active[1:, :10].any()
+    np.testing.assert_array_equal(runs.qd[1:, :11], runs.qd[[0, 0], :11])
+    assert np.abs(runs.q_true[1, 10:, 0] - runs.q_true[1, 10, 0]).max() < 1e-4
+    assert np.abs(runs.q_true[0, 10:, 0] - runs.q_true[0, 10, 0]).max() > 0.1   # the twin moves on
+    assert np.abs(runs.qd_true[2] - runs.qd_true[0]).max() > 0.03               # the bias shows
+    assert 5e-4 < np.std(runs.q - runs.q_true) < 2e-3
+
+    labels = np.array([0, 1, 2])[:, None] * runs.active
+    recording = read_recording(write_recording(tmp_path / "runs.npz", runs, labels, robot.joint_names, 0.01))
+    assert recording.dt == 0.01 and recording.joint_names == list(robot.joint_names) and len(recording.runs) == 3
+    for b, run in enumerate(recording.runs):
+        for got, expected in ((run.q, runs.q[b]), (run.qd, runs.qd[b]), (run.tau, runs.tau[b]), (run.labels, labels[b])):
+            np.testing.assert_array_equal(got.numpy(), expected)
