@@ -11,7 +11,8 @@ a nominal model), the reference motion and the fault catalogue's meaning (`fdi.s
 
 - `mujoco_arm(robot, frictionloss)`: the MjModel of a URDF robot, its inertias exactly the URDF's;
 - `closed_loop(...)`: runs sampled every dt, the controller called on every sample, the torque held
-  over the interval, sensor noise on the recorded (and, with feedback="measured", the fed back) state;
+  over the interval, sensor noise on the recorded (and, with feedback="measured", the fed back)
+  state; optionally Coulomb friction as the plain sign law instead, applied at every MuJoCo step;
 - `write_recording(path, ...)`: the runs as an `.npz` recording (`fdi.sim.read_recording`).
 """
 
@@ -111,7 +112,7 @@ Controller = Callable[..., tuple[torch.Tensor, torch.Tensor]]
 
 def closed_loop(model: mujoco.MjModel, controller: Controller, reference: Reference, samples: int, dt: float,
                 faults: Sequence[Fault | None], noise_seeds: Sequence[int], *, noise: tuple[float, float],
-                feedback: str = "measured") -> ClosedLoop:
+                feedback: str = "measured", coulomb: np.ndarray | None = None) -> ClosedLoop:
     """Simulate B = len(faults) runs in MuJoCo from rest at the reference's start.
 
     controller: `(q, qd, q_ref, qd_ref, qdd_ref) -> (tau, saturated)` on `(B, n)` float64 tensors
@@ -121,7 +122,10 @@ def closed_loop(model: mujoco.MjModel, controller: Controller, reference: Refere
     its equality constraint at its position at the onset; otherwise the applied torque of the
     joint is gain·τ + bias, the motor's armature and friction staying). noise_seeds: run b's sensor
     noise comes from numpy's generator seeded with noise_seeds[b] (a fault-free twin with the same
-    seed sees the same noise). noise: (σ_q rad, σ_qd rad/s).
+    seed sees the same noise). noise: (σ_q rad, σ_qd rad/s). coulomb: `(n, 2)` friction torques
+    when q̇ > 0 and when q̇ < 0 (`Robot.coulomb`) applied as the plain sign law, explicitly at every
+    MuJoCo step (0 at q̇ = 0 exactly), as a simple simulator does, instead of or besides the model's
+    frictionloss; None: none.
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"feedback: expected one of {FEEDBACK}, got {feedback!r}")
@@ -158,10 +162,22 @@ def closed_loop(model: mujoco.MjModel, controller: Controller, reference: Refere
                 applied[fault.joint] = gain * applied[fault.joint] + bias
             elif fault is not None:
                 d.eq_active[fault.joint] = 0
-            d.qfrc_applied[:] = applied
-            mujoco.mj_step(m, d, nstep=substeps)
+            _advance(m, d, applied, substeps, coulomb)
     return ClosedLoop(q=out["q_true"] + e[:, :, 0], qd=out["qd_true"] + e[:, :, 1], **out, tau=tau_out,
                       active=active)
+
+
+def _advance(model: mujoco.MjModel, data: mujoco.MjData, applied: np.ndarray, substeps: int,
+             coulomb: np.ndarray | None) -> None:
+    """One sample interval of MuJoCo steps under the applied joint torques (minus the sign law's)."""
+    if coulomb is None:
+        data.qfrc_applied[:] = applied
+        mujoco.mj_step(model, data, nstep=substeps)
+        return
+    for _ in range(substeps):
+        friction = np.where(data.qvel > 0, coulomb[:, 0], np.where(data.qvel < 0, coulomb[:, 1], 0.0))
+        data.qfrc_applied[:] = applied - friction
+        mujoco.mj_step(model, data)
 
 
 def write_recording(path: str | os.PathLike, runs: ClosedLoop, labels: np.ndarray, joint_names: Sequence[str],

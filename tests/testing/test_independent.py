@@ -77,5 +77,22 @@ def test_closed_loop_runs_and_their_recordings(tmp_path):
     recording = read_recording(write_recording(tmp_path / "runs.npz", runs, labels, robot.joint_names, 0.01))
     assert recording.dt == 0.01 and recording.joint_names == list(robot.joint_names) and len(recording.runs) == 3
     for b, run in enumerate(recording.runs):
-        for got, expected in ((run.q, runs.q[b]), (run.qd, runs.qd[b]), (run.tau, runs.tau[b]), (run.labels, labels[b])):
+        for got, expected in ((run.q, runs.q[b]), (run.qd, runs.qd[b]), (run.tau, runs.tau[b]),
+                              (run.labels, labels[b])):
             np.testing.assert_array_equal(got.numpy(), expected)
+
+
+@pytest.mark.parametrize("sign_law", [False, True])
+def test_sign_law_friction_keeps_a_pushed_joint_near_rest(sign_law):
+    """Without gravity, every Puma joint pushed at half its Coulomb level for 0.5 s from rest: the
+    explicit sign law (no frictionloss) chatters about q̇ = 0, drifting by the chatter's steps (2
+    mrad seen) instead of letting the arm go (more than 0.3 rad)."""
+    robot = robots.load("puma560")
+    model = mujoco_arm(robot, np.zeros(robot.dof))
+    model.opt.gravity[:] = 0.0
+    start = torch.tensor([[0.0, 0.5, -1.0, 0.0, 0.3, 0.0]])
+    push = torch.from_numpy(0.5 * robot.coulomb[:, 0].numpy())[None]
+    runs = closed_loop(model, lambda *state: (push, None), Quintic(start, start, duration=1.0), 50, 0.01, [None],
+                       [0], noise=(0.0, 0.0), coulomb=robot.coulomb.numpy() if sign_law else None)
+    travel = np.abs(runs.q_true[0, -1] - runs.q_true[0, 0]).max()
+    assert travel < 5e-3 if sign_law else travel > 0.1, travel
