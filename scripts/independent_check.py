@@ -20,8 +20,12 @@ when it moves the true joint velocities by more than 3 × the velocity noise σ 
 --write DIR: the fault-free runs and those of each catalogue fault as DIR/<condition>.npz
 recordings (fdi.sim.read_recording, `fdi detect`).
 
-This reproduces what a user saw with their own Puma 560 simulator (false alarms in fault-free runs
-of the robust detector). 20 trajectories × 11 conditions of the Puma take about a minute on one core.
+What it reproduces: a check of a detector on a simulator of its arm that fdi did not write, with
+discontinuous friction (the Puma's Corke Coulomb levels, about 26 N·m at the waist), a softer
+computed torque without friction feedforward, rest-to-rest motions with holds and sensor noise of
+1e-3 rad and 1e-2 rad/s: the setting of a report of false alarms in every fault-free run of the
+robust Puma detector. The Puma's 20 trajectories × 11 conditions take about 30 s on one core (50 s
+with --friction sign, which steps MuJoCo from Python at every timestep).
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ import yaml
 
 from fdi import robots
 from fdi.detect.detector import Detector
-from fdi.detect.metrics import operation_metrics
+from fdi.detect.metrics import OperationMetrics, operation_metrics
 from fdi.sim import ComputedTorque, Segments, nominal_model
 from fdi.sim.splits import _conditions, _segments, catalogue
 from fdi.testing.independent import ClosedLoop, closed_loop, mujoco_arm, write_recording
@@ -74,7 +78,7 @@ def select(runs: ClosedLoop, rows: np.ndarray) -> ClosedLoop:
     return ClosedLoop(*(getattr(runs, f.name)[rows] for f in fields(ClosedLoop)))
 
 
-def row(name: str, m) -> str:
+def row(name: str, m: OperationMetrics) -> str:
     """One line of the table from an OperationMetrics."""
     def ratio(a, b):
         return f"{a}/{b}" if b else "-"
@@ -115,7 +119,9 @@ def main(argv=None) -> None:
 
     classes = np.array([0 if f is None else names.index(f.name) for f in run_faults])
     labels = classes[:, None] * runs.active
-    twin = np.tile(np.arange(N), C)                      # run i of condition 0 ("none")
+    if None not in templates:
+        raise SystemExit("scenario_test.conditions: a fault-free condition (none) is needed for the twins")
+    twin = templates.index(None) * N + np.tile(np.arange(N), C)   # run i of the fault-free condition
     effect = np.abs(runs.qd_true - runs.qd_true[twin]).max(axis=(1, 2))
     threshold = 3 * sigma[1]
     changed = torch.from_numpy((classes > 0) & (effect > threshold))
