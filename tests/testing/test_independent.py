@@ -9,7 +9,7 @@ import torch
 
 from fdi import robots
 from fdi.robots.model import ASSETS
-from fdi.sim import ComputedTorque, LockedJoint, Quintic, TorqueBias, read_recording
+from fdi.sim import ComputedTorque, FreeSwinging, LockedJoint, Quintic, TorqueBias, read_recording, simulate
 from fdi.testing.independent import closed_loop, mujoco_arm, write_recording
 from tests.robots.support import Pinocchio, assert_rel, random_states
 
@@ -57,7 +57,8 @@ def test_puma_sticks_below_its_frictionloss(ratio, moves):
 def test_closed_loop_runs_and_their_recordings(tmp_path):
     """Two-link arm, 60 samples: a fault-free run, a locked shoulder and a biased elbow from sample
     10, all with the same motion and noise seed. Before the onset the runs are the same; the locked
-    joint stays where it was; the recording reads back as written."""
+    joint stops (0.15 mrad past its onset position seen) and returns to it; the recording reads
+    back as written."""
     robot = robots.load("twolink")
     model = mujoco_arm(robot, [1.0, 0.5])
     start, goal = robot.poses["start"][None].repeat(3, 1), robot.poses["end"][None].repeat(3, 1)
@@ -68,7 +69,8 @@ def test_closed_loop_runs_and_their_recordings(tmp_path):
     assert runs.q.shape == (3, 61, 2) and runs.tau.shape == (3, 60, 2)
     assert runs.active[0].sum() == 0 and runs.active[1:, 10:].all() and not runs.active[1:, :10].any()
     np.testing.assert_array_equal(runs.qd[1:, :11], runs.qd[[0, 0], :11])
-    assert np.abs(runs.q_true[1, 10:, 0] - runs.q_true[1, 10, 0]).max() < 1e-4
+    locked = np.abs(runs.q_true[1, 10:, 0] - runs.q_true[1, 10, 0])
+    assert locked.max() < 1e-3 and locked[2:].max() < 1e-5   # the soft lock stops it within ~2 ms
     assert np.abs(runs.q_true[0, 10:, 0] - runs.q_true[0, 10, 0]).max() > 0.1   # the twin moves on
     assert np.abs(runs.qd_true[2] - runs.qd_true[0]).max() > 0.03               # the bias shows
     assert 5e-4 < np.std(runs.q - runs.q_true) < 2e-3
@@ -96,3 +98,20 @@ def test_sign_law_friction_keeps_a_pushed_joint_near_rest(sign_law):
                        [0], noise=(0.0, 0.0), coulomb=robot.coulomb.numpy() if sign_law else None)
     travel = np.abs(runs.q_true[0, -1] - runs.q_true[0, 0]).max()
     assert travel < 5e-3 if sign_law else travel > 0.1, travel
+
+
+@pytest.mark.parametrize("name", ["twolink", "puma560"])
+def test_frictionless_closed_loop_follows_fdis_simulator(name):
+    """Without friction and noise, the same controller and motion, fault-free and with joint 1
+    free-swinging from sample 20: MuJoCo's RK4 at 1 ms and fdi's simulator agree over 0.5 s, so the
+    two mean the same by a sample, a held torque and a fault (seen: 3e-9 and 3e-7 rad/s)."""
+    robot = robots.load(name, friction=False)
+    start = robot.poses["start"][None] if name == "twolink" else torch.tensor([[0.3, 0.3, -1.0, 0.3, 0.3, 0.3]])
+    reference = Quintic(start.repeat(2, 1), start.repeat(2, 1) + 0.5, duration=0.6)
+    controller = ComputedTorque(robot, kp=64.0, kd=16.0)
+    faults = [None, FreeSwinging(1, start=20)]
+    expected = simulate(robot, reference, 50, 0.01, controller=controller, faults=faults)
+    runs = closed_loop(mujoco_arm(robot, np.zeros(robot.dof)), controller, reference, 50, 0.01, faults, [0, 0],
+                       noise=(0.0, 0.0), feedback="true")
+    assert np.abs(runs.qd_true - expected.qd_true.numpy()).max() < 1e-5
+    assert np.abs(runs.qd_true[1] - runs.qd_true[0]).max() > 0.1   # the fault shows
