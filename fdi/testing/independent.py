@@ -44,10 +44,10 @@ def mujoco_arm(robot: Robot, frictionloss: Sequence[float], *, timestep: float =
     """`robot`'s URDF compiled by MuJoCo, with the robot's armature, viscous friction (damping) and
     gravity, dry friction `frictionloss` (N·m per joint), one inactive joint-equality constraint
     per joint (`closed_loop` activates it to lock the joint) and MuJoCo's soft joint limits. The
-friction and the lock are made stiff (`STIFF`); the joint limits keep MuJoCo's defaults.
-integrator: MuJoCo's (mjINT_<name>). Its RK4 at 1 ms follows fdi's simulator on the frictionless
-Puma to 1e-7 rad/s over 0.5 s; its first-order implicitfast at 1 ms is 3e-3 rad/s off, a third of
-the sensor noise, so RK4 is the default.
+    friction and the lock are made stiff (`STIFF`); the joint limits keep MuJoCo's defaults.
+    integrator: MuJoCo's (mjINT_<name>). Its RK4 at 1 ms follows fdi's simulator on the
+    frictionless Puma to 3e-7 rad/s over 0.5 s; its first-order implicitfast at 1 ms is 3e-3 rad/s
+    off, a third of the sensor noise, so RK4 is the default.
 
     MuJoCo's compiler refuses inertias that no body can have (it needs positive principal moments
     satisfying A + B >= C); Corke's Puma 560 has such (link 1: mass 0 and an inertia about its joint
