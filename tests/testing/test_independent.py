@@ -13,13 +13,12 @@ from fdi.sim import ComputedTorque, FreeSwinging, LockedJoint, Quintic, TorqueBi
 from fdi.testing.independent import closed_loop, mujoco_arm, write_recording
 from tests.robots.support import Pinocchio, assert_rel, random_states
 
-pytest.importorskip("pinocchio")
-
 
 @pytest.mark.parametrize("name", ["twolink", "puma560"])
 def test_rigid_body_dynamics_match_fdi_and_pinocchio(name):
     """M(q) (armature included) and C(q, q̇)q̇ + g(q) at random states: the URDF's inertias reach
     MuJoCo exactly, though its compiler refuses the Puma's as they are."""
+    pytest.importorskip("pinocchio")
     robot = robots.load(name, friction=False)
     model = mujoco_arm(robot, np.zeros(robot.dof))
     data = mujoco.MjData(model)
