@@ -1,6 +1,7 @@
 """The independent MuJoCo plant (fdi/testing/independent.py): its rigid-body dynamics are fdi's and
-pinocchio's, its dry friction sticks below the frictionloss level and slips above, a locked joint
-stays put, and its runs make recordings that `fdi.sim.read_recording` reads back."""
+pinocchio's, its dry friction sticks below the frictionloss level and slips above, the sign law
+holds a pushed joint near rest, a locked joint stays put, its frictionless closed loop follows fdi's
+simulator, and its runs make recordings that `fdi.sim.read_recording` reads back."""
 
 import mujoco
 import numpy as np
