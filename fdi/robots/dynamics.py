@@ -396,7 +396,7 @@ def _gather_index(tree: Tree, layout: list[tuple[int, list[int]]], torques: bool
 
 
 # Up to this batch size a batched LAPACK solve (one call) beats the elimination written in torch ops
-# (about 20 ops); above it the elimination on (n, n, B) is faster (scripts/bench_dynamics.py).
+# (about 20 ops); above it the elimination on (n, n, B) is faster (scripts/benchmarks/dynamics.py).
 LAPACK_BATCH = 512
 
 

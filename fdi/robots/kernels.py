@@ -1,6 +1,6 @@
 """Compiled float64 dynamics, one state after another: RNEA, CRBA, Cholesky, Cᵀ(q, q̇)q̇, RK4 (numba).
 
-Why (scripts/bench_dynamics.py): torch pays a few µs per op, so one state through the batched torch
+Why (scripts/benchmarks/dynamics.py): torch pays a few µs per op, so one state through the batched torch
 path (`dynamics.py`, ~260 ops) takes ~1 ms, and at large batches its ops are limited by the values
 they write per sample. The same algorithms as scalar loops, compiled, take a few µs for one state,
 and a loop over a batch of states beats the batched ops at every batch size in float64. numba

@@ -7,7 +7,7 @@ are differentiable with respect to the state, the torque and the parameter tenso
 
 Two paths compute the same results: the batched torch ops of `dynamics` (differentiable, the source
 of truth) and, in float64 on the CPU when no argument or parameter requires grad, the compiled
-kernels of `kernels` (numba), faster at every batch size (scripts/bench_dynamics.py); they agree to
+kernels of `kernels` (numba), faster at every batch size (scripts/benchmarks/dynamics.py); they agree to
 rounding (tests/robots/test_compiled.py). `Robot.single()` gives the compiled path for one state.
 """
 
@@ -26,7 +26,7 @@ from fdi.robots.model import Description, URDFError, read, resolve
 from fdi.validation import as_tensor, broadcast_leading, check_finite, check_trailing_shape, finite_number, integer
 
 # Batches are processed in chunks of this many bytes per joint row (2048 float64 samples), so that a
-# chunk's intermediates stay in a core's L2 cache; measured in scripts/bench_dynamics.py.
+# chunk's intermediates stay in a core's L2 cache; measured in scripts/benchmarks/dynamics.py.
 CHUNK_BYTES = 16 * 1024
 PARAMETER_SHAPES = {"mass": (), "com": (3,), "inertia": (3, 3), "armature": (), "viscous": (),
                     "coulomb": (2,)}

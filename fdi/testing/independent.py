@@ -1,5 +1,5 @@
 """An independent closed-loop plant: a bundled arm in MuJoCo, for judging fdi's detectors on data
-fdi did not make (scripts/independent_check.py).
+fdi did not make (scripts/studies/independent_check.py).
 
 What is MuJoCo's and not fdi's: the rigid-body dynamics (MuJoCo's compiler reads the URDF itself),
 the integrator (its own, at its own timestep), the dry friction (each joint's `frictionloss`:

@@ -1,6 +1,6 @@
 """Direct numpy implementations of the centre-selection methods: slow on purpose, written from the
 definitions, independent of the torch code. The tests compare against them and
-`scripts/bench_rbf.py` times them.
+`scripts/benchmarks/rbf.py` times them.
 
 - Forward Selection: at every step, refit the least-squares model with each remaining candidate
   added and keep the one with the smallest sse (no orthogonalisation, no updates).

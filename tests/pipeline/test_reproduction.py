@@ -1,4 +1,4 @@
-"""scripts/reproduction.py on hand-made run directories: grouping, mean ± std, unfinished runs."""
+"""scripts/studies/reproduction.py on hand-made run directories: grouping, mean ± std, unfinished runs."""
 
 import json
 import subprocess
@@ -25,7 +25,7 @@ def write_run(path: Path, method: str, seed: int, false_alarms: int | None) -> N
 def test_tables_by_method_with_mean_and_sample_std(tmp_path):
     for job, (method, seed, fa) in enumerate([("som", 0, 0), ("som", 2, 2), ("fs", 1, 5), ("som", 3, None)]):
         write_run(tmp_path / "sweep" / str(job), method, seed, fa)
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduction.py"), str(tmp_path / "sweep")],
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "studies" / "reproduction.py"), str(tmp_path / "sweep")],
                          capture_output=True, text=True, check=True).stdout
     fs, som = out.split("### twolink, SOM")
     assert "### twolink, FS: 1 seeds [1], 51 test runs (34 faulty)" in fs and "| false-alarm runs | 5 |" in fs
@@ -37,6 +37,6 @@ def test_tables_by_method_with_mean_and_sample_std(tmp_path):
 
 
 def test_a_directory_without_runs_is_an_error(tmp_path):
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduction.py"), str(tmp_path)],
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "studies" / "reproduction.py"), str(tmp_path)],
                             capture_output=True, text=True)
     assert result.returncode == 1 and "no finished run (metrics.json)" in result.stderr

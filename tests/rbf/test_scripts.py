@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def run(script: str, *args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / script), *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "studies" / script), *args], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=120)
 
 

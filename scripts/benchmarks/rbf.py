@@ -19,7 +19,7 @@ Peak memory: the largest increase of the process's resident set over its value b
 sampled every millisecond by a thread (so short-lived peaks may be missed; both sides are
 measured the same way; for an extrapolated FS reference, during its sampled refits).
 
-    python scripts/bench_rbf.py [--sizes 1000 5000 20000] [--steps 30]
+    python scripts/benchmarks/rbf.py [--sizes 1000 5000 20000] [--steps 30]
 """
 
 from __future__ import annotations

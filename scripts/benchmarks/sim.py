@@ -12,7 +12,7 @@ one thread) and, with --torch-path, the torch ops too, with each torch thread co
 (default 1); the pinocchio loop is single-threaded by nature. The pinocchio trajectories are
 checked against fdi's.
 
-    python scripts/bench_sim.py [--samples 50] [--batches 1 64 1024] [--threads 1 2]
+    python scripts/benchmarks/sim.py [--samples 50] [--batches 1 64 1024] [--threads 1 2]
         [--pinocchio-runs 64] [--torch-path]
 """
 
@@ -33,7 +33,7 @@ import yaml
 
 from fdi import robots, sim
 
-CONFIG = Path(__file__).parents[1] / "conf" / "robot" / "puma560.yaml"
+CONFIG = Path(__file__).parents[2] / "conf" / "robot" / "puma560.yaml"
 
 
 def workload(robot: robots.Robot, cfg: dict, runs: int, samples: int, seed: int = 0):

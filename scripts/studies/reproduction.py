@@ -1,6 +1,6 @@
 """The tables of docs/REPRODUCTION.md: mean ± std over seeds of finished runs, by robot and method.
 
-    python scripts/reproduction.py outputs/multirun/<sweep> [more sweep or run directories ...]
+    python scripts/studies/reproduction.py outputs/multirun/<sweep> [more sweep or run directories ...]
 
 Reads every `metrics.json` (with its `config.json`) at or one level below each directory given;
 unfinished or failed jobs have no metrics.json and are counted, not averaged. Prints Markdown.

@@ -1,6 +1,6 @@
 """Throughput of fdi.robots dynamics for the Puma 560, side by side with pinocchio in one process.
 
-    python scripts/bench_dynamics.py [--batches 1 64 1024 8192] [--threads 1 2]
+    python scripts/benchmarks/dynamics.py [--batches 1 64 1024 8192] [--threads 1 2]
 
 Prints, first, one state per call: `Robot.single()` (the compiled kernels, numpy in and out) against
 pin.aba / rnea / crba / computeGeneralizedGravity / computeCoriolisMatrix, µs per call. Then

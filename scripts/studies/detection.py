@@ -3,7 +3,7 @@ trained and evaluated at several seeds, as `experiment=robust_<robot>` with `res
 overridden; prints the table (mean ± std over the seeds) of the realistic scenario's test split
 and of the paper's protocol.
 
-    python scripts/detection_study.py --out outputs/detection_study [--seeds 1 2 3 4 5] [--jobs 2]
+    python scripts/studies/detection.py --out outputs/detection_study [--seeds 1 2 3 4 5] [--jobs 2]
         [--robots puma560 twolink] [--residuals mlp model hybrid momentum] [--centres som fs]
         [--extra key=value ...]
 
@@ -22,7 +22,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # (column, metrics.json path, scale): the scenario's test split, then the paper's protocol
 COLUMNS = [
     ("FA % runs", ("scenario_test", "false_alarm_rate"), 100),

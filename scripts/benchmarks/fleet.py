@@ -1,11 +1,11 @@
 """Time of one `Fleet.step` of B arms against B separate `Monitor`s stepped once each, on one thread.
 
-    python scripts/bench_fleet.py [--kinds mlp momentum model hybrid] [--sizes 1 4 16 ...] [--steps 40]
+    python scripts/benchmarks/fleet.py [--kinds mlp momentum model hybrid] [--sizes 1 4 16 ...] [--steps 40]
 
 For each residual generator and fleet size B: the median time of a fleet step over all B arms and
 of one step of each of B Monitors on the same samples (ms per step and µs per arm), timed
 alternately step by step in one process, so both see the same machine load. The detectors are
-those of scripts/bench_monitor.py: the synthetic Puma-sized MLP detector on a synthetic recording
+those of scripts/benchmarks/monitor.py: the synthetic Puma-sized MLP detector on a synthetic recording
 of its plant, and the Puma detectors with model-based generators (the Puma model as the nominal
 model, an RBFN of 250 centres) on closed-loop Puma runs; arm b streams run b mod R of the
 recording, each arm at its own phase.

@@ -17,7 +17,7 @@ ridge centres beside k-nearest neighbours, an RBF-kernel SVM and logistic regres
   between two random patterns), scale from {0.25, 0.5, 1, 2} by the inner CV. Global ridge often
   drives λ to ~0 here (GCV's interpolation limit); its rank-deficiency warnings are silenced.
 
-    python scripts/uci_failures.py [--data DIR] [--features stats|raw]
+    python scripts/studies/uci_failures.py [--data DIR] [--features stats|raw]
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from sklearn.svm import SVC
 
 from fdi.rbf import fit
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "uci-robot-execution-failures"
 PROBLEMS = ("lp1", "lp2", "lp3", "lp4", "lp5")
 NORMAL = ("normal", "ok")

@@ -6,7 +6,7 @@ data.scenario_test: rest-to-rest segments with holds, the catalogue's faults and
 from an onset drawn in its range, sensor noise), each faulty run with a fault-free twin of the same
 motion and noise. Prints fdi.detect.metrics.operation_metrics over all runs and per condition.
 
-    python scripts/independent_check.py DETECTOR.pt [--trajectories 20] [--seed 0] [--feedback measured|true]
+    python scripts/studies/independent_check.py DETECTOR.pt [--trajectories 20] [--seed 0] [--feedback measured|true]
         [--friction constraint|sign] [--breakaway 1.0] [--kp 64] [--kd 16] [--timestep 0.001] [--write DIR]
 
 DETECTOR.pt: e.g. <run dir>/detector.pt of `python scripts/train.py experiment=robust_puma560` (or
@@ -46,7 +46,7 @@ from fdi.sim import ComputedTorque, Segments, nominal_model
 from fdi.sim.splits import _conditions, _segments, catalogue
 from fdi.testing.independent import ClosedLoop, closed_loop, mujoco_arm, write_recording
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def arguments(argv=None) -> argparse.Namespace:

@@ -1,6 +1,6 @@
 """Latency of the streaming detector and throughput of the batched one, on one thread.
 
-    python scripts/bench_monitor.py [--detector outputs/<run>/detector.pt] [--steps 20000]
+    python scripts/benchmarks/monitor.py [--detector outputs/<run>/detector.pt] [--steps 20000]
 
 Per-step latency (median, p95, p99, µs) of `Monitor.step` for each residual generator on the Puma
 (mlp; model, hybrid and momentum, whose streams run the nominal model's dynamics of one state by

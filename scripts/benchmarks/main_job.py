@@ -1,7 +1,7 @@
 """Wall time of the main job, `python scripts/train.py +robot=puma560 rbf=som`, from a cold cache,
 and where it goes, stage by stage.
 
-    python scripts/bench_main.py [--no-command] [override ...]
+    python scripts/benchmarks/main_job.py [--no-command] [override ...]
 
 1. The command itself, in a fresh process with a fresh cache directory (`cache_dir`): its wall time
    is the main job's figure in docs/benchmarks.md (target ≤ 25 s) and its metrics are printed.
@@ -36,7 +36,7 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 from torch.utils.tensorboard import SummaryWriter  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COMMAND = ["+robot=puma560", "rbf=som"]
 TARGET_S = 25.0
 SHOWN = ("false_alarms", "test_runs", "missed", "misisolated", "n_centers", "mean_delay_samples")

@@ -3,7 +3,7 @@
 Prints the selected centres and the training/test sum-of-squared errors, and saves the four
 figures of training/test patterns with the receptive fields (the paper's Figures 4-7) as PNG.
 
-    python scripts/example1.py [--seed 0] [--out outputs/example1]
+    python scripts/studies/example1.py [--seed 0] [--out outputs/example1]
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from fdi.plots import receptive_field_figure, save_figures
 from fdi.rbf import fit
 from fdi.testing.examples import MEANS, RADII, SOM_OPTIONS, VARIANCES, example1
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main() -> None:
