@@ -31,6 +31,9 @@ robot:
 
 residual:
   gain: 100.0              # observer bandwidth 1/s: 63 % of a torque step within one 10 ms sample
+  friction_band:
+    mode: scale            # the residual divided by its fault-free spread at that speed (chosen on
+                           # validation over deadzone and none)
 
 rbf:
   labels: effect           # a fault is a target from where it changes the motion

@@ -20,3 +20,10 @@ robot:
 
 residual:
   radii: [2.0, 3.0]        # residual, velocity radii in standard deviations (chosen on validation over [2, 1])
+  friction_band:
+    breakaway: 2.1         # friction holds up to 1.6 × Coulomb × the friction scale's 1.3 at rest
+
+detector:
+  residual_gate: 3.0       # outputs count where some |residual / spread| reaches 3: not at high
+                           # speeds alone, where the RBFN saw no fault-free runs
+  calibration: {unknown_margin: 2.5}   # the RBFN names a fault first more often (validation)
