@@ -348,6 +348,15 @@ def _sliding_stage(ints, joints, q, qd, tau, side, w, moving, out):
 
 
 @jit
+def _stage(ints, joints, world, q, qd, tau, free, smooth, side, w, moving, out):
+    """A later RK4 stage's q̈: the smooth law's, or the sliding joints' with the stuck ones held."""
+    if smooth:
+        _acceleration(ints, joints, world, q, qd, tau, free, w, out)
+    else:
+        _sliding_stage(ints, joints, q, qd, tau, side, w, moving, out)
+
+
+@jit
 def _rk4(ints, joints, world, p, s, tau, free, h, w, scratch):
     """One classical RK4 step of (p, s) in place (fdi.sim.Plant.step's formula). With the sign law
     (world[3] = 0) the joints at rest stick or slip by `_stick_or_slip` at the step's start, the
@@ -365,24 +374,15 @@ def _rk4(ints, joints, world, p, s, tau, free, h, w, scratch):
     for i in range(n):
         v2[i] = s[i] + 0.5 * h * a1[i]
         x[i] = p[i] + 0.5 * h * s[i]
-    if smooth:
-        _acceleration(ints, joints, world, x, v2, tau, free, w, a2)
-    else:
-        _sliding_stage(ints, joints, x, v2, tau, side, w, moving, a2)
+    _stage(ints, joints, world, x, v2, tau, free, smooth, side, w, moving, a2)
     for i in range(n):
         v3[i] = s[i] + 0.5 * h * a2[i]
         x[i] = p[i] + 0.5 * h * v2[i]
-    if smooth:
-        _acceleration(ints, joints, world, x, v3, tau, free, w, a3)
-    else:
-        _sliding_stage(ints, joints, x, v3, tau, side, w, moving, a3)
+    _stage(ints, joints, world, x, v3, tau, free, smooth, side, w, moving, a3)
     for i in range(n):
         v4[i] = s[i] + h * a3[i]
         x[i] = p[i] + h * v3[i]
-    if smooth:
-        _acceleration(ints, joints, world, x, v4, tau, free, w, a4)
-    else:
-        _sliding_stage(ints, joints, x, v4, tau, side, w, moving, a4)
+    _stage(ints, joints, world, x, v4, tau, free, smooth, side, w, moving, a4)
     for i in range(n):
         p[i] = p[i] + (h / 6) * (s[i] + 2 * v2[i] + 2 * v3[i] + v4[i])
         s[i] = s[i] + (h / 6) * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
