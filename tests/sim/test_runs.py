@@ -171,3 +171,11 @@ def test_two_processes_filling_one_entry_agree_and_leave_one_readable_entry(tmp_
     assert a == b                          # same ops, same data, same thread count
     entry, = cache.iterdir()               # one entry, no temporary file left
     assert sim.Runs.load(entry) == a and not entry.name.startswith(".")
+
+
+def test_the_noise_relative_motion_change_is_three_velocity_noise_sigmas():
+    arm = robots.load("twolink")
+    ref = sim.Quintic(start=arm.poses["start"][None], goal=arm.poses["end"][None], duration=0.2)
+    noisy = sim.simulate(arm, ref, samples=5, dt=0.01, noise=sim.Noise(q=1e-6, qd=[1e-4, 4e-4]))
+    assert noisy.noise_relative_change() == pytest.approx(3 * 0.02, rel=1e-12)     # the noisier joint's σ
+    assert sim.simulate(arm, ref, samples=5, dt=0.01).noise_relative_change() == sim.MOTION_CHANGE
