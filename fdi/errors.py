@@ -1,5 +1,5 @@
 """The one configuration error type: raised by the pipeline's config checks, the simulation configs
-(fdi.sim.splits) and the sweep settings; scripts/train.py reports it in one line with exit code 2.
+(fdi.datasets.splits) and the sweep settings; scripts/train.py reports it in one line with exit code 2.
 Torch-free: the sweep's checks run on every start of the app."""
 
 from __future__ import annotations

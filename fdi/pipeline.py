@@ -45,9 +45,10 @@ from fdi.rbf.fit import check_options
 from fdi.residuals import (GENERATORS, MLPResidual, ModelResidual, MomentumResidual, ResidualGenerator,
                            ResidualMLP, columns, train_hybrid_residual, train_mlp_residual)
 from fdi.residuals.friction import MODES as FRICTION_BAND_MODES, fit_band, pattern_speed
-from fdi.sim import Runs, data_identity, identify_nominal, make_split, nominal_model, nominal_robot
+from fdi.sim import Runs, nominal_model
+from fdi.datasets import data_identity, identify_nominal, make_split, nominal_robot
 from fdi.scalars import finite_number, integer
-from fdi.sim.derive import experiment_config
+from fdi.datasets.derive import experiment_config
 
 log = logging.getLogger(__name__)
 
@@ -219,7 +220,7 @@ def trainer(cfg: Mapping, logger: TensorBoardLogger, run_dir: Path, stage: str, 
 
 
 def residual_model(cfg: Mapping, run_dir: Path) -> robots.Robot:
-    """The model-based generators' model: the run's robot model (`fdi.sim.nominal_robot`: the
+    """The model-based generators' model: the run's robot model (`fdi.datasets.nominal_robot`: the
     URDF's, or identified, or read from a file) perturbed by `residual.nominal` (mass_scale,
     perturbation, seed, friction; see `fdi.sim.nominal_model`)."""
     return nominal_model(nominal_robot(cfg["robot"], run_dir), **cfg["residual"]["nominal"])

@@ -54,18 +54,20 @@ def test_train_composes_the_repository_configs_from_another_directory(tmp_path):
 
 
 def test_export_writes_a_program_and_refuses_to_overwrite(tmp_path, capsys):
-    import torch
+    import json
+    import onnx
     from fdi.testing.synthetic import synthetic_detector
     detector = synthetic_detector(seed=0)
     path = detector.save(tmp_path / "detector.pt")
-    assert main(["export", str(path), str(tmp_path / "monitor.pt")]) == 0
-    program = torch.jit.load(tmp_path / "monitor.pt")
-    assert program.dof == detector.dof and list(program.faults) == detector.faults
-    before = (tmp_path / "monitor.pt").read_bytes()
-    assert main(["export", str(path), str(tmp_path / "monitor.pt")]) == 2
-    assert "monitor.pt exists" in capsys.readouterr().err and (tmp_path / "monitor.pt").read_bytes() == before
-    assert main(["export", str(tmp_path / "none.pt"), str(tmp_path / "m2.pt")]) == 2
-    assert "detector file not found" in capsys.readouterr().err and not (tmp_path / "m2.pt").exists()
+    out = tmp_path / "monitor.onnx"
+    assert main(["export", str(path), str(out)]) == 0
+    meta = {p.key: json.loads(p.value) for p in onnx.load(out).metadata_props}
+    assert meta["fdi.dof"] == detector.dof and meta["fdi.faults"] == detector.faults
+    before = out.read_bytes()
+    assert main(["export", str(path), str(out)]) == 2
+    assert "monitor.onnx exists" in capsys.readouterr().err and out.read_bytes() == before
+    assert main(["export", str(tmp_path / "none.pt"), str(tmp_path / "m2.onnx")]) == 2
+    assert "detector file not found" in capsys.readouterr().err and not (tmp_path / "m2.onnx").exists()
 
 
 def test_identify_reads_a_bag_and_refuses_to_overwrite(tmp_path, capsys):

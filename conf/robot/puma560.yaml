@@ -1,5 +1,5 @@
 # Puma 560 (Terra & Tinós, section 4.2; Corke & Armstrong's model with motor inertia and friction):
-# simulation settings and the paper's data sets. Schema: fdi/sim/splits.py. Angles in rad, times in
+# simulation settings and the paper's data sets. Schema: fdi/datasets/splits.py. Angles in rad, times in
 # s, joints 0-based.
 name: puma560            # fdi.robots.load name (URDF + motor model: fdi/robots/assets/puma560.*)
 dt: 0.01                 # 100 Hz; a free-swinging joint changes q̇ by ~0.1 rad/s per sample
@@ -35,7 +35,7 @@ faults:                  # class k = entry k (label k); the paper's faults 1, 2,
 
 data:                    # the paper's data sets; runs are condition-major
   mlp:                   # 8100 fault-free patterns: 810 motions × 10 samples, so they cover the workspace
-    recording: null   # a .npz/.csv/Runs file to read this data set from instead (fdi/sim/recording.py)
+    recording: null   # a .npz/.csv/Runs file to read this data set from instead (fdi/datasets/recording.py)
     trajectories: 810
     samples: 10
     conditions: [none]

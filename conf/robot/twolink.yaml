@@ -1,5 +1,5 @@
 # Two-link planar arm in a vertical plane (Terra & Tinós, section 4.1): simulation settings, the
-# paper's data sets and its detector settings. Schema: fdi/sim/splits.py (simulation) and
+# paper's data sets and its detector settings. Schema: fdi/datasets/splits.py (simulation) and
 # fdi/pipeline.py (the `fdi` block). Angles in rad, times in s, joints 0-based. docs/REPRODUCTION.md
 # explains every choice the paper leaves open.
 name: twolink            # fdi.robots.load name (URDF: fdi/robots/assets/twolink.urdf)
@@ -34,7 +34,7 @@ faults:                  # class k = entry k (label k); the paper's fault 1 and 
 
 data:                    # the paper's data sets; runs are condition-major
   mlp:                   # 500 fault-free patterns: 50 motions × 10 samples, so they cover the workspace
-    recording: null   # a .npz/.csv/Runs file to read this data set from instead (fdi/sim/recording.py)
+    recording: null   # a .npz/.csv/Runs file to read this data set from instead (fdi/datasets/recording.py)
     trajectories: 50
     samples: 10
     conditions: [none]

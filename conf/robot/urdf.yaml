@@ -1,5 +1,5 @@
 # Any serial arm from its URDF:  python scripts/train.py +robot=urdf robot.urdf=PATH [robot.KEY=VALUE ...]
-# Every null below (and `radii: auto`) is derived from the URDF at run time by fdi/sim/derive.py, which
+# Every null below (and `radii: auto`) is derived from the URDF at run time by fdi/datasets/derive.py, which
 # says how; a value you set wins (e.g. robot.fdi.joints=[1,2], robot.controller.torque_limits=[...]).
 # The rest are the Puma preset's settings (conf/robot/puma560.yaml). docs/robots.md has a worked example.
 urdf: ???                # path of the URDF; fdi's motor model <stem>.json beside it is read when present

@@ -3,7 +3,7 @@
     fdi detect DETECTOR.pt RECORDING [--out DIR] [--plot-run NAME]
     fdi detect DETECTOR.pt run_bag/ [--topic /joint_states] [--labels TOPIC] [--bag-out PATH]
 
-Recording layouts (details in `fdi/sim/recording.py` and docs/detector.md):
+Recording layouts (details in `fdi/datasets/recording.py` and docs/detector.md):
 - .npz: arrays q, qd (T, dof) or (B, T, dof); tau with T or T−1 rows (held over the following
   interval); optional t (T,) or (B, T) seconds, labels (T−1,) or (B, T−1) ints, joint_names
   (dof,) strings, dt (s).
@@ -11,7 +11,7 @@ Recording layouts (details in `fdi/sim/recording.py` and docs/detector.md):
   joint names), optional t, label, run (contiguous rows per run; runs may differ in length).
 - an fdi.sim.Runs file (.npz or .pt, `Runs.save`): its runs, labels, dt, joint and fault names.
 - a ROS bag (rosbag2 directory, .db3 or .mcap; ROS 1 .bag): sensor_msgs/JointState on --topic, one
-  run, joints matched by name to the detector's, resampled onto its dt (rules in fdi/sim/bag.py;
+  run, joints matched by name to the detector's, resampled onto its dt (rules in fdi/datasets/bag.py;
   gaps give not-assessed samples); --labels: a topic of std_msgs integers.
 labels: the fault class acting over the interval from that sample to the next (0 = none, k = the
 detector's fault k); the last sample's label is ignored.
@@ -39,7 +39,7 @@ import torch
 from fdi.detect.detector import DT_RTOL, Detection, Detector
 from fdi.detect.diagnostics import write_diagnostics_bag
 from fdi.detect.metrics import run_metrics
-from fdi.sim.recording import Recording, read_recording
+from fdi.datasets.recording import Recording, read_recording
 from fdi.files import write_atomic
 from fdi.plots import detection_figure, save_figures
 

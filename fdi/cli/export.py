@@ -1,7 +1,8 @@
-"""`fdi export`: write a saved detector's monitor step as a TorchScript program (`Detector.export`):
-`torch.jit.load` runs it one sample at a time without fdi, with the detector's metadata beside it.
+"""`fdi export`: write a saved detector's monitor step as an ONNX program (`Detector.export`):
+onnxruntime steps it one sample at a time without fdi or Python, with the detector's metadata in
+the file (docs/detector.md).
 
-    fdi export DETECTOR.pt OUT.pt [--overwrite]
+    fdi export DETECTOR.pt OUT.onnx [--overwrite]
 
 Written atomically, refused if OUT exists unless --overwrite; exit status 2 with one line on bad
 input (a missing or foreign detector file, a residual generator that has no program).
@@ -18,7 +19,7 @@ from pathlib import Path
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fdi export", description=__doc__.split("\n\n")[0])
     parser.add_argument("detector", type=Path, help="detector.pt written by the training pipeline")
-    parser.add_argument("out", type=Path, help="the program file to write")
+    parser.add_argument("out", type=Path, help="the program file to write (.onnx)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     args = parser.parse_args(argv)
     from fdi.detect.detector import Detector  # after parsing: --help stays fast

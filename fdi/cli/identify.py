@@ -2,7 +2,7 @@
 
     fdi identify RECORDING --robot twolink --dt 0.01 [--out identified.json]
 
-RECORDING: a `.npz`, `.csv`, `fdi.sim.Runs` file or ROS bag (layouts: fdi/sim/recording.py; a bag's
+RECORDING: a `.npz`, `.csv`, `fdi.sim.Runs` file or ROS bag (layouts: fdi/datasets/recording.py; a bag's
 JointState topic is --topic, resampled onto --dt); intervals with a non-zero label are left out.
 The robot: a bundled name or a URDF path (its parameter file beside it), the starting point and
 the structure of the fit. The fit is checked on held-out recorded runs (a quarter of them, drawn
@@ -22,9 +22,10 @@ from pathlib import Path
 import torch
 
 from fdi import robots
-from fdi.sim import Transitions, identify, read_recording, save_parameters
+from fdi.sim import Transitions, identify, save_parameters
+from fdi.datasets import read_recording
 from fdi.sim.plant import COULOMB_VELOCITY
-from fdi.sim.recording import check_recording
+from fdi.datasets.recording import check_recording
 
 
 def main(argv: list[str] | None = None) -> int:

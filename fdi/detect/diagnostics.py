@@ -55,7 +55,7 @@ def write_diagnostics_bag(out: str | os.PathLike, source: str | os.PathLike, det
         raise FileExistsError(f"{out} exists; choose another path or pass --overwrite")
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     scores = [None, *detection.scores.tolist()]  # per sample: sample 0 decides no pattern
-    dt_ns = round(dt * 1e9)  # the grid of fdi.sim.bag.resample
+    dt_ns = round(dt * 1e9)  # the grid of fdi.datasets.bag.resample
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:

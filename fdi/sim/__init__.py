@@ -13,9 +13,9 @@
   `StickSlip`: the plant's friction with stiction (breakaway level, Stribeck curve).
 - `Noise`, `Sensors`: the measurement chain (Gaussian noise; encoder quantisation, velocity estimate,
   torque sensor, sample jitter, dropped samples: `fdi.sim.sensors`).
-- `make_split`: the data sets of a robot's config (conf/robot/*.yaml), simulated or read from
-  recordings (`read_recording`, `recording_runs`; ROS bags through `fdi.sim.bag`); `identify`: the nominal model fitted to recordings,
-  `identify_nominal` / `nominal_robot`: that step of the app and the run's model.
+- `identify`: the nominal model fitted to fault-free recordings (with a held-out check).
+
+A robot config's data sets (simulated with these, or read from recordings) are `fdi.datasets`.
 """
 
 from fdi.sim.control import (PID, ComputedTorque, PerRun, Quintic, Segments, nominal_model, random_motions,
@@ -27,13 +27,11 @@ from fdi.sim.runs import DEFAULT_CACHE_DIR, MOTION_CHANGE, Runs
 from fdi.sim.sensors import Noise, SensorChain, Sensors
 from fdi.sim.simulate import simulate
 from fdi.sim.identify import Identification, Transitions, identify, load_parameters, save_parameters
-from fdi.sim.recording import Recording, read_recording, recording_runs
-from fdi.sim.splits import data_identity, identify_nominal, load_robot, make_split, nominal_robot
 
-__all__ = ["ComputedTorque", "data_identity", "DEFAULT_CACHE_DIR", "Fault", "fault_from_dict",
-           "FAULT_TYPES", "FreeSwinging", "Identification", "identify", "identify_nominal", "load_parameters",
-           "load_robot", "LockedJoint", "LossOfEffectiveness", "make_split", "MAX_STEP", "Mismatch",
-           "MOTION_CHANGE", "Noise", "nominal_model", "nominal_robot", "PerRun", "PID", "Plant", "Quintic",
-           "random_motions", "random_waypoints", "read_recording", "Recording", "recording_runs", "rollout",
+__all__ = ["ComputedTorque", "DEFAULT_CACHE_DIR", "Fault", "fault_from_dict",
+           "FAULT_TYPES", "FreeSwinging", "Identification", "identify", "load_parameters",
+           "LockedJoint", "LossOfEffectiveness", "MAX_STEP", "Mismatch",
+           "MOTION_CHANGE", "Noise", "nominal_model", "PerRun", "PID", "Plant", "Quintic",
+           "random_motions", "random_waypoints", "rollout",
            "Runs", "save_parameters", "Segments", "SensorChain", "Sensors", "simulate", "SimulationError",
            "StickSlip", "TorqueBias", "Transitions"]

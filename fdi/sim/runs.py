@@ -58,7 +58,7 @@ class Runs:
         (time_offset + k)·dt, i.e. (time_offset + k)·dt − delay into the motion.
     fault_effect: (B,) how much each run's fault changes the motion: the largest |q̇ − q̇ of the same
         run without the fault| (rad/s, noise-free states, any joint) over the samples the fault
-        acts on (`fdi.sim.make_split` computes it from the fault-free twin of the same trajectory,
+        acts on (`fdi.datasets.make_split` computes it from the fault-free twin of the same trajectory,
         when the split has one); 0 for fault-free runs, NaN where not known. Cutting windows keeps it.
     fault_names: ("none", class 1, ...); n_catalogue: classes 1..n_catalogue are the detector's
         fault catalogue, later ones faults outside it ("unknown" to the detector); dt: sample period

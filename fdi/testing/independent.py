@@ -13,7 +13,7 @@ a nominal model), the reference motion and the fault catalogue's meaning (`fdi.s
 - `closed_loop(...)`: runs sampled every dt, the controller called on every sample, the torque held
   over the interval, sensor noise on the recorded (and, with feedback="measured", the fed back)
   state; optionally Coulomb friction as the plain sign law instead, applied at every MuJoCo step;
-- `write_recording(path, ...)`: the runs as an `.npz` recording (`fdi.sim.read_recording`).
+- `write_recording(path, ...)`: the runs as an `.npz` recording (`fdi.datasets.read_recording`).
 """
 
 from __future__ import annotations
@@ -186,7 +186,7 @@ def _advance(model: mujoco.MjModel, data: mujoco.MjData, applied: np.ndarray, su
 def write_recording(path: str | os.PathLike, runs: ClosedLoop, labels: np.ndarray, joint_names: Sequence[str],
                     dt: float) -> Path:
     """The measured runs as an `.npz` recording: q, qd `(B, T+1, n)`, tau `(B, T, n)`, labels `(B, T)`
-    (0 none, k the detector's fault k), joint_names, dt (layout: `fdi.sim.recording`)."""
+    (0 none, k the detector's fault k), joint_names, dt (layout: `fdi.datasets.recording`)."""
     path = Path(path)
     np.savez(path, q=runs.q, qd=runs.qd, tau=runs.tau, labels=labels.astype(np.int64),
              joint_names=np.array(joint_names), dt=np.float64(dt))

@@ -46,7 +46,7 @@ def train(directory: Path, robot: str, band: str, seed: int) -> bool:
 
 def evaluate(directory: Path, law: str) -> dict:
     """`fdi.pipeline.split_metrics` of the run's detector on its scenario_test with the plant law `law`."""
-    from fdi import Detector, sim
+    from fdi import Detector, datasets
     from fdi.pipeline import cache_root, split_metrics
     cfg = json.loads((directory / "config.json").read_text())
     plant = cfg["robot"]["data"]["scenario_test"].setdefault("plant", {})
@@ -58,7 +58,7 @@ def evaluate(directory: Path, law: str) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # saturated torques of faulty runs
         root = cache_root(cfg)
-        runs = sim.make_split(cfg["robot"], "scenario_test", seed=cfg["seed"], cache_dir=root and root / "sim")
+        runs = datasets.make_split(cfg["robot"], "scenario_test", seed=cfg["seed"], cache_dir=root and root / "sim")
     return split_metrics(Detector.load(directory / "detector.pt"), runs)
 
 

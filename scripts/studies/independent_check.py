@@ -18,7 +18,7 @@ chatters at rest, as a simple simulator's does; no stiction). A fault counts as 
 when it moves the true joint velocities by more than 3 × the velocity noise σ against its twin.
 --feedback: the controller sees the measured (noisy) state, as on a real arm, or the true one.
 --write DIR: the fault-free runs and those of each catalogue fault as DIR/<condition>.npz
-recordings (fdi.sim.read_recording, `fdi detect`).
+recordings (fdi.datasets.read_recording, `fdi detect`).
 
 What it reproduces: a check of a detector on a simulator of its arm that fdi did not write, with
 discontinuous friction (the Puma's Corke Coulomb levels, about 26 N·m at the waist), a softer
@@ -43,7 +43,7 @@ from fdi import robots
 from fdi.detect.detector import Detector
 from fdi.detect.metrics import OperationMetrics, operation_metrics
 from fdi.sim import ComputedTorque, Segments, nominal_model
-from fdi.sim.splits import _conditions, _segments, catalogue
+from fdi.datasets.splits import _conditions, _segments, catalogue
 from fdi.testing.independent import ClosedLoop, closed_loop, mujoco_arm, write_recording
 
 ROOT = Path(__file__).resolve().parents[2]

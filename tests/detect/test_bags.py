@@ -12,7 +12,7 @@ import torch
 from fdi.cli import detect as detect_cli
 from fdi.detect.detector import Detector
 from fdi.detect.diagnostics import DIAGNOSTICS, ERROR, OK, WARN
-from fdi.sim.recording import read_recording
+from fdi.datasets.recording import read_recording
 from fdi.testing.bags import LABEL_TOPIC, STORAGES, joint_states, labels, write_bag
 from fdi.testing.synthetic import synthetic_recording
 

@@ -11,7 +11,7 @@ import pytest
 
 from fdi.cli import detect as detect_script
 from fdi.detect.metrics import run_metrics
-from fdi.sim.recording import read_recording
+from fdi.datasets.recording import read_recording
 from fdi.testing.synthetic import synthetic_detector, synthetic_recording
 from tests.tolerances import assert_clear_of_threshold
 

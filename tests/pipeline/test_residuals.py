@@ -7,7 +7,7 @@ import pytest
 from fdi import Detector, pipeline
 from fdi.detect.metrics import run_metrics
 from fdi.errors import ConfigError
-from fdi.sim import make_split
+from fdi.datasets import make_split
 from tests.pipeline.test_train import config
 
 pytestmark = pytest.mark.slow  # trains and evaluates detectors end to end: left out by -m "not slow"

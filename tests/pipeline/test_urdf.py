@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 
 from fdi import Detector, pipeline
 from fdi.errors import ConfigError
-from fdi.sim import make_split
+from fdi.datasets import make_split
 from fdi.sweep import register_resolvers
 from tests.pipeline.test_robust import TINY_SCENARIO
 from tests.pipeline.test_train import ROOT, WINDOWS

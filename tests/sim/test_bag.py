@@ -1,4 +1,4 @@
-"""ROS bags as recordings (`fdi.sim.bag` through `read_recording`), on bags written with `rosbags`
+"""ROS bags as recordings (`fdi.datasets.bag` through `read_recording`), on bags written with `rosbags`
 in both rosbag2 storages and ROS 1: joints matched by name, stamps resampled onto the grid, gaps
 not assessed, and one message for each bag that cannot serve."""
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from fdi.sim.bag import GAP, RATE_RTOL
-from fdi.sim.recording import read_recording
+from fdi.datasets.bag import GAP, RATE_RTOL
+from fdi.datasets.recording import read_recording
 from fdi.testing.bags import STORAGES, joint_states, labels, write_bag
 
 T0 = 1_700_000_000_123_000_000  # ns since the epoch, as on a real arm

@@ -1,4 +1,4 @@
-"""The robot config derived from a URDF (fdi.sim.derive): the arm, faults, motions, torque limits;
+"""The robot config derived from a URDF (fdi.datasets.derive): the arm, faults, motions, torque limits;
 settings the user gave win; clear errors."""
 
 import importlib.metadata
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from fdi import sim
+from fdi import datasets, sim
 from fdi.errors import ConfigError
-from fdi.sim import load_robot
+from fdi.datasets import load_robot
 from fdi.sim.control import random_motions
-from fdi.sim.derive import POSES, TORQUE_FACTOR, experiment_config, robot_config
+from fdi.datasets.derive import POSES, TORQUE_FACTOR, experiment_config, robot_config
 from tests.sim.urdf_arm import arm_urdf
 
 BASE = {"dt": 0.01, "reference": {"duration": 3.0}, "controller": {},
@@ -175,7 +175,7 @@ def test_scenario_split_segments_and_conditions(urdf):
     # 1 rad, or what the velocity limits (2, 2, 1, 3 rad/s) allow in the shortest segment: limit · 0.6 s / 1.875
     assert split["motion"]["max_displacement"] == pytest.approx([0.64, 0.64, 0.32, 0.96], rel=1e-12)
     assert split["motion"]["min_displacement"] == pytest.approx([0.2] * 4, rel=1e-12)
-    runs = sim.make_split(cfg, "scenario_test")
+    runs = datasets.make_split(cfg, "scenario_test")
     assert runs.fault_names[-1] == "loss_of_effectiveness0.3_joint1" and runs.n_catalogue == 6
     fault_free = runs.qd_true[runs.fault_class == 0]
     assert bool((fault_free.abs().amax((0, 1)) <= torch.tensor([2.0, 2.0, 1.0, 3.0]) + 1e-9).all())  # the limits

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from fdi import robots, sim
+from fdi import datasets, robots, sim
 from fdi.errors import ConfigError
-from fdi.sim.splits import IDENTIFIED_FILE, identify_nominal, nominal_robot, plain
+from fdi.datasets.splits import IDENTIFIED_FILE, identify_nominal, nominal_robot, plain
 from tests.sim.test_splits import compose
 
 SMALL = ["robot.data.mlp.trajectories=3", "robot.data.mlp.window=30", "robot.data.rbf_train.trajectories=1",
@@ -23,7 +23,7 @@ def config():
 
 @pytest.fixture(scope="module")
 def simulated(config):
-    return sim.make_split(config, "mlp"), sim.make_split(config, "rbf_train")
+    return datasets.make_split(config, "mlp"), datasets.make_split(config, "rbf_train")
 
 
 def write_npz(path, runs, **changes):
@@ -48,7 +48,7 @@ def write_csv(path, runs):
 
 def recorded(config, split, path, **changes):
     cfg = {**config, "data": {**config["data"], split: {**config["data"][split], "recording": str(path), **changes}}}
-    return sim.make_split(cfg, split)
+    return datasets.make_split(cfg, split)
 
 
 @pytest.mark.parametrize("suffix", ["npz", "csv", "pt"])
@@ -128,7 +128,7 @@ def write_joint_state_bag(path, runs, b, storage="mcap"):
 
 
 def test_a_bag_gives_the_run_written(config, simulated, tmp_path):
-    from fdi.sim.splits import data_identity
+    from fdi.datasets.splits import data_identity
     faulty = simulated[1]
     b = int(faulty.fault_class.nonzero()[0, 0])  # a run with a fault: its labels come from the label topic
     bag = write_joint_state_bag(tmp_path / "faulty", faulty, b)
@@ -171,14 +171,14 @@ def test_a_split_written_for_simulation_takes_a_recording_as_it_is(noisy_torque_
     path, runs, logged = noisy_torque_recording
     cfg = plain(compose("twolink", f"robot.data.scenario_val.recording={path}"))  # no `+`
     assert cfg["data"]["scenario_val"]["samples"] == 300 and "locked_joint0" in cfg["data"]["scenario_val"]["conditions"]
-    with caplog.at_level("WARNING", logger="fdi.sim.splits"):
-        got = sim.make_split(cfg, "scenario_val")
+    with caplog.at_level("WARNING", logger="fdi.datasets.splits"):
+        got = datasets.make_split(cfg, "scenario_val")
     assert got.q.shape == (4, 31, 2) and torch.equal(got.q, runs.q) and torch.equal(got.tau, logged)
     assert int(got.labels.abs().sum()) == 0 and got.faults == (None,) * 4
-    assert [r.message for r in caplog.records if r.name == "fdi.sim.splits"] == [
+    assert [r.message for r in caplog.records if r.name == "fdi.datasets.splits"] == [
         f"data.scenario_val.recording: {path} has no labels: its runs are read as fault-free (the split's "
         "conditions name faults; label the recording for a split that needs them)"]
-    assert cfg["data"]["fig8"]["recording"] is None and sim.make_split(cfg, "fig8").q.shape == (1, 201, 2)  # simulated
+    assert cfg["data"]["fig8"]["recording"] is None and datasets.make_split(cfg, "fig8").q.shape == (1, 201, 2)  # simulated
 
 
 def test_an_identification_that_predicts_the_torque_worse_is_refused(noisy_torque_recording, tmp_path, caplog):

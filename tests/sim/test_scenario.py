@@ -8,9 +8,9 @@ import warnings
 import pytest
 import torch
 
-from fdi import robots, sim
+from fdi import datasets, robots, sim
 from fdi.errors import ConfigError
-from fdi.sim.splits import plain
+from fdi.datasets.splits import plain
 from tests.sim.test_splits import compose
 from tests.tolerances import ROUNDING
 
@@ -112,7 +112,7 @@ def scenario(split="scenario_test", seed=0, **overrides):
     cfg = compose("twolink", *(f"robot.data.{split}.{k}={v}" for k, v in spec.items()))
     with warnings.catch_warnings():  # locked and free-swinging joints drive the controller to its limits
         warnings.filterwarnings("ignore", message="simulate: .* commanded torques saturated")
-        return sim.make_split(cfg, split, seed=seed)
+        return datasets.make_split(cfg, split, seed=seed)
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +175,7 @@ def test_a_fault_that_does_not_change_the_motion_is_marked():
                            "motion": {"segments": 1, "duration": 0.3, "hold": 0.2},
                            "conditions": ["none", {"type": "free_swinging", "joint": 5}, "free_swinging_joint1"]}
     with pytest.warns(UserWarning, match="commanded torques saturated"):  # the falling shoulder
-        runs = sim.make_split(cfg, "held")
+        runs = datasets.make_split(cfg, "held")
     assert runs.fault_names[-1] == "free_swinging_joint5" and runs.n_catalogue == 3
     assert runs.fault_class.tolist() == [0, 4, 2]
     assert runs.fault_effect[0] == 0 and runs.fault_effect[1] < 1e-9 and runs.fault_effect[2] > 0.01
@@ -208,7 +208,7 @@ def test_scenario_config_errors_name_the_field(edit, message):
     spec.update(samples=150, onset=[20, 100], motion={"segments": 2, "duration": [0.3, 0.5], "hold": [0.05, 0.15]})
     edit(spec)
     with pytest.raises(ConfigError, match=message):
-        sim.make_split(cfg, "scenario_test")
+        datasets.make_split(cfg, "scenario_test")
 
 
 def test_a_split_draws_each_trajectorys_friction_law_and_its_twins_share_it():
@@ -224,7 +224,7 @@ def test_a_split_draws_each_trajectorys_friction_law_and_its_twins_share_it():
                              "conditions": ["none", "free_swinging_joint1", {"type": "locked", "joint": 2}]}
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="simulate: .* commanded torques saturated")
-        runs = sim.make_split(cfg, "sticky")
+        runs = datasets.make_split(cfg, "sticky")
     law = runs.settings["stick_slip"]
     static = torch.tensor(law["static"])
     assert static.shape == (18, 6) and torch.equal(static[:6], static[6:12])     # twins share the plant

@@ -8,9 +8,9 @@ from dataclasses import replace
 import pytest
 import torch
 
-from fdi import robots, sim
+from fdi import datasets, robots, sim
 from fdi.sim.sensors import lag_factor
-from fdi.sim.splits import ConfigError
+from fdi.datasets.splits import ConfigError
 
 DT = 0.01
 ARM = robots.load("twolink")
@@ -174,16 +174,16 @@ def config(**split):
 
 def test_split_draws_the_torque_sensor_per_trajectory_from_its_own_stream():
     sensors = {"torque_scale": [0.97, 1.03], "torque_bias": [-0.5, 0.5], "resolution": 1e-4, "jitter": 1e-3}
-    plain, sensed = sim.make_split(config(), "test", seed=2), sim.make_split(config(sensors=sensors), "test", seed=2)
+    plain, sensed = datasets.make_split(config(), "test", seed=2), datasets.make_split(config(sensors=sensors), "test", seed=2)
     assert torch.equal(sensed.q_true, plain.q_true) and "sensors" not in plain.settings
     scale = torch.tensor(sensed.settings["sensors"]["torque_scale"])
     bias = torch.tensor(sensed.settings["sensors"]["torque_bias"])
     assert scale.shape == (6, 2) and bool(((scale >= 0.97) & (scale <= 1.03)).all()) and bias.abs().max() <= 0.5
     assert torch.equal(scale[:3], scale[3:]) and torch.equal(bias[:3], bias[3:])   # a trajectory's arm, both conditions
     assert len(set(scale.flatten().tolist())) == 6
-    robot_level = sim.make_split({**config(), "sensors": sensors}, "test", seed=2)
+    robot_level = datasets.make_split({**config(), "sensors": sensors}, "test", seed=2)
     assert robot_level == replace(sensed, settings=robot_level.settings)   # the same draws from either level
-    only_scale = sim.make_split(config(sensors={"torque_scale": [0.97, 1.03]}), "test", seed=2)
+    only_scale = datasets.make_split(config(sensors={"torque_scale": [0.97, 1.03]}), "test", seed=2)
     assert only_scale.settings["sensors"]["torque_scale"] == sensed.settings["sensors"]["torque_scale"]
 
 
@@ -197,7 +197,7 @@ def test_split_draws_the_torque_sensor_per_trajectory_from_its_own_stream():
 ])
 def test_split_sensor_config_errors_name_the_field(sensors, message):
     with pytest.raises(ConfigError, match=message):
-        sim.make_split(config(sensors=sensors), "test")
+        datasets.make_split(config(sensors=sensors), "test")
 
 
 def test_sensor_settings_key_the_cache(tmp_path):

@@ -6,9 +6,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from fdi import sim
+from fdi import datasets, sim
 from fdi.errors import ConfigError
-from fdi.sim.splits import plain
+from fdi.datasets.splits import plain
 from tests.tolerances import ROUNDING
 
 CONF = Path(__file__).parents[2] / "conf"
@@ -35,7 +35,7 @@ def test_configs_describe_the_papers_data_sets(robot):
         got = (data[split].trajectories, data[split].samples, conditions)
         assert (got[0] * got[1] * got[2] if isinstance(size, int) else got) == size, split
     assert data.mlp.conditions == ["none"]
-    names = [f.name for f in sim.splits.catalogue(cfg)]
+    names = [f.name for f in datasets.splits.catalogue(cfg)]
     expected = ["locked_joint0", "locked_joint1"] if robot == "twolink" else \
         ["free_swinging_joint0", "free_swinging_joint1", "free_swinging_joint2"]
     assert names == expected and data.rbf_test.conditions == [*expected, "none"]
@@ -45,7 +45,7 @@ def test_configs_describe_the_papers_data_sets(robot):
 
 def small_twolink(split="rbf_test", seed=0, cache_dir=None, **overrides):
     args = [f"robot.data.{split}.{k}={v}" for k, v in {"trajectories": 2, "samples": 20, **overrides}.items()]
-    return sim.make_split(compose("twolink", *args), split, seed=seed, cache_dir=cache_dir)
+    return datasets.make_split(compose("twolink", *args), split, seed=seed, cache_dir=cache_dir)
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +111,7 @@ def test_fig8_split_is_the_papers_motion():
 
 def test_puma_split_runs():
     cfg = compose("puma560", "robot.data.rbf_test.trajectories=1", "robot.data.rbf_test.window=40")
-    runs = sim.make_split(cfg, "rbf_test")
+    runs = datasets.make_split(cfg, "rbf_test")
     assert runs.q.shape == (4, 16, 6) and runs.fault_class.tolist() == [1, 2, 3, 0]
     # each free-swinging joint departs from the healthy run from the sample after the onset (5)
     for k in range(3):
@@ -129,10 +129,10 @@ def test_unknown_split_and_misspelt_split_field():
     cfg = plain(compose("twolink"))
     with pytest.raises(ConfigError, match=r"data: no split 'nope' in robot config 'twolink'; splits: "
                                           r"\['fig8', 'mlp', 'rbf_test', 'rbf_train', 'rbf_val', 'scenario_test', 'scenario_val'\]"):
-        sim.make_split(cfg, "nope")
+        datasets.make_split(cfg, "nope")
     cfg["data"]["nope"] = {"trajectories": 1, "samples": 2, "windows": 0}
     with pytest.raises(ConfigError, match=r"data.nope: unknown field\(s\) \['windows'\]; known: \['conditions'"):
-        sim.make_split(cfg, "nope")
+        datasets.make_split(cfg, "nope")
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -155,7 +155,7 @@ def test_config_errors_name_the_field(edit, message):
     cfg = plain(compose("twolink"))
     edit(cfg)
     with pytest.raises(ConfigError, match=message):
-        sim.make_split(cfg, "rbf_test")
+        datasets.make_split(cfg, "rbf_test")
 
 
 def test_a_link_falling_past_its_limit_names_the_split_and_the_remedy():
@@ -164,8 +164,8 @@ def test_a_link_falling_past_its_limit_names_the_split_and_the_remedy():
                            "conditions": [{"type": "free_swinging", "joint": 1}]}
     with pytest.raises(ConfigError, match=r"data.fall: run \d, sample \d+ .*joint 1 \(elbow\): position .* beyond the "
                                           r"joint limits .*; data.fall.joint_stops=true stops the joints at their limits"):
-        sim.make_split(cfg, "fall")
+        datasets.make_split(cfg, "fall")
     cfg["data"]["fall"]["joint_stops"] = True
-    runs = sim.make_split(cfg, "fall")
-    lo, hi = sim.splits.load_robot(cfg).joint_limits[1].tolist()
+    runs = datasets.make_split(cfg, "fall")
+    lo, hi = datasets.load_robot(cfg).joint_limits[1].tolist()
     assert lo <= float(runs.q_true[..., 1].min()) and float(runs.q_true[..., 1].max()) <= hi  # the true state

@@ -1,7 +1,7 @@
 """The independent MuJoCo plant (fdi/testing/independent.py): its rigid-body dynamics are fdi's and
 pinocchio's, its dry friction sticks below the frictionloss level and slips above, the sign law
 holds a pushed joint near rest, a locked joint stays put, its frictionless closed loop follows fdi's
-simulator, and its runs make recordings that `fdi.sim.read_recording` reads back."""
+simulator, and its runs make recordings that `fdi.datasets.read_recording` reads back."""
 
 import mujoco
 import numpy as np
@@ -10,7 +10,8 @@ import torch
 
 from fdi import robots
 from fdi.robots.model import ASSETS
-from fdi.sim import ComputedTorque, FreeSwinging, LockedJoint, Quintic, TorqueBias, read_recording, simulate
+from fdi.sim import ComputedTorque, FreeSwinging, LockedJoint, Quintic, TorqueBias, simulate
+from fdi.datasets import read_recording
 from fdi.testing.independent import closed_loop, mujoco_arm, write_recording
 from tests.robots.support import Pinocchio, assert_rel, random_states
 

@@ -1,7 +1,7 @@
 """Recordings: joint samples from another simulator or a real arm, read from `.npz`, `.csv` files or
 ROS bags into runs of tensors (`read_recording`, used by `fdi detect`), with errors naming the file,
 field and shape; and a recording checked against a robot and cut into `Runs` (`recording_runs`),
-a data split of the app taken from a recording instead of the simulator (`fdi.sim.make_split`).
+a data split of the app taken from a recording instead of the simulator (`fdi.datasets.make_split`).
 
 Layouts (T samples of a dof-joint arm; B runs):
 
@@ -17,7 +17,7 @@ Layouts (T samples of a dof-joint arm; B runs):
 ROS bag — a rosbag2 (directory, `.db3` or `.mcap`) or ROS 1 `.bag` with `sensor_msgs/JointState`
     messages on a topic (default /joint_states): one run, resampled onto the grid of the given dt,
     joints matched by the given names; optional labels from a topic of std_msgs integers. The
-    rules are in `fdi.sim.bag`.
+    rules are in `fdi.datasets.bag`.
 
 labels: the fault class acting over the interval from a sample to the next, 0 = none, k = the
 detector's fault k (its `faults[k−1]`); the last sample has no interval and its label is ignored.
@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from fdi.robots import Robot
-from fdi.sim.bag import JOINT_STATES, is_bag, read_joint_states
+from fdi.datasets.bag import JOINT_STATES, is_bag, read_joint_states
 from fdi.sim.faults import Fault
 from fdi.sim.runs import FORMAT, Runs
 from fdi.validation import DT_RTOL, check_finite, check_joint_names, check_sample_period, check_sample_times

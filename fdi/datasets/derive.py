@@ -1,7 +1,7 @@
 """A complete robot config from a URDF: the settings conf/robot/urdf.yaml leaves null, derived from the file.
 
 `robot_config(cfg)` returns `cfg` (a robot config with a `urdf` path) with every null filled in; a
-value the user set is kept; `experiment_config` does it inside a whole experiment config. The result has the schema of conf/robot/puma560.yaml (fdi/sim/splits.py),
+value the user set is kept; `experiment_config` does it inside a whole experiment config. The result has the schema of conf/robot/puma560.yaml (fdi/datasets/splits.py),
 so the rest of the pipeline does not know it was derived. What is derived, and from what:
 
 - the arm: the chain from the root to `tip` (null: the end of the chain with the most moving joints,
@@ -44,7 +44,7 @@ from fdi import robots
 from fdi.errors import ConfigError
 from fdi.sim.control import random_motions
 from fdi.sim.plant import COULOMB_VELOCITY, default_substeps
-from fdi.sim.splits import load_robot, plain
+from fdi.datasets.splits import load_robot, plain
 
 log = logging.getLogger(__name__)
 

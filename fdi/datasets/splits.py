@@ -24,7 +24,7 @@ give bit-identical data, and splits do not share trajectories (a validation spli
 `scenario_val` is independent of `scenario_test`, and of every split at another seed).
 
 A split with a `recording` (a `.npz`, `.csv` or `fdi.sim.Runs` file or a ROS bag, see
-`fdi.sim.recording`; a bag's `topic` [/joint_states] and `labels` topic are split options) is read
+`fdi.datasets.recording`; a bag's `topic` [/joint_states] and `labels` topic are split options) is read
 from it instead, checked against the robot (joints, names, sample period); the file decides what
 the simulation fields would, so a split written for simulation takes a recording as it is: its
 runs are cut into windows of `samples` intervals, or of the shortest run's length where that is
@@ -105,7 +105,7 @@ from fdi.sim.control import (PID, PROFILES, ComputedTorque, PerRun, Quintic, Seg
 from fdi.sim.faults import Fault, fault_from_dict
 from fdi.sim.identify import HELD_OUT, TOLERANCE, Transitions, identify, load_parameters, save_parameters
 from fdi.sim.plant import COULOMB_VELOCITY, Mismatch, SimulationError, StickSlip, check_dt
-from fdi.sim.recording import read_recording, recording_runs
+from fdi.datasets.recording import read_recording, recording_runs
 from fdi.sim.runs import Runs
 from fdi.sim.seeds import named_generator
 from fdi.sim.sensors import Noise, Sensors

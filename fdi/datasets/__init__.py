@@ -1,0 +1,15 @@
+"""Data sets: a robot config's splits, simulated (`fdi.sim`) or read from recordings.
+
+- `make_split`: the data set of a robot config (conf/robot/*.yaml), simulated or read from its
+  recording; `load_robot`, `nominal_robot`: the config's robot and the run's model;
+  `identify_nominal`: the app's identification step; `data_identity`: what a split depends on.
+- `read_recording`, `recording_runs`, `Recording`: `.npz`, `.csv`, `fdi.sim.Runs` files and ROS
+  bags (`fdi.datasets.bag`) as runs.
+- `fdi.datasets.derive`: a URDF arm's config derived from its file.
+"""
+
+from fdi.datasets.recording import Recording, read_recording, recording_runs
+from fdi.datasets.splits import data_identity, identify_nominal, load_robot, make_split, nominal_robot
+
+__all__ = ["data_identity", "identify_nominal", "load_robot", "make_split", "nominal_robot", "read_recording",
+           "Recording", "recording_runs"]
