@@ -39,7 +39,7 @@ from fdi.detect.detector import Detector
 from fdi.detect.metrics import operation_metrics, run_metrics
 from fdi.detect.rule import check_rule, evident_scores
 from fdi.detect.spec import DetectorSpec
-from fdi.models.classifier import RBFClassifier
+from fdi.rbf.classifier import RBFClassifier
 from fdi.rbf.callbacks import FSCallback, GRRCallback, LRRCallback, SOMCallback
 from fdi.rbf.fit import check_options
 from fdi.residuals import (GENERATORS, MLPResidual, ModelResidual, MomentumResidual, ResidualGenerator,

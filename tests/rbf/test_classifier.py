@@ -3,7 +3,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader, TensorDataset
 
-from fdi.models.classifier import RBFClassifier
+from fdi.rbf.classifier import RBFClassifier
 from fdi.rbf import fit
 from fdi.rbf.callbacks import FSCallback, SOMCallback
 from tests.tolerances import ROUNDING
