@@ -90,3 +90,11 @@ def test_identify_reads_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
     assert "30 fault-free intervals" in capsys.readouterr().out
     assert json.loads(out.read_text())["recording"] == str(bag)
     assert main(args) == 2 and capsys.readouterr().err == f"fdi identify: error: {out} exists; use --overwrite or another --out\n"
+
+
+def test_a_misspelt_key_exits_2_with_one_line_naming_the_closest_key(tmp_path):
+    done = fdi("train", "+robot=twolink", "rbf.radus_scale=2", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "fdi train: rbf.radus_scale: no such key; did you mean rbf.radius_scale? (+rbf.radus_scale=... adds a new one)"]
+    assert not (tmp_path / "run").exists()

@@ -27,6 +27,7 @@ overrides return their objective from their metrics.json without running again.
 
 from __future__ import annotations
 
+import difflib
 import logging
 import math
 import re
@@ -125,6 +126,36 @@ def check_group_choices(args: Sequence[str]) -> None:
                 sys.exit(2)
 
 
+def check_keys(args: Sequence[str]) -> None:
+    """Exit 2 with one line naming the closest valid key for an override of a key the composed config
+    lacks (`rbf.radus_scale=2`): Hydra's own message is several lines with exit code 1 and advises a
+    `+` that would add the typo."""
+    groups = {path.name for path in CONF.iterdir() if path.is_dir()}
+    keys = [a.split("=", 1)[0] for a in args if re.fullmatch(r"[A-Za-z_][\w.]*=.*", a)]
+    keys = [k for k in keys if k not in groups and not k.startswith("hydra.")]
+    if not keys:
+        return
+    from hydra import compose, initialize_config_dir
+    selections = [a for a in args if "=" in a and not a.startswith("-") and a.split("=", 1)[0] not in keys]
+    try:
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            cfg = compose("train", overrides=selections)
+    except Exception:  # noqa: BLE001 - a bad selection is Hydra's to report, as without this check
+        return
+    missing = object()
+    for key in keys:
+        if OmegaConf.select(cfg, key, default=missing, throw_on_resolution_failure=False) is not missing:
+            continue
+        parent, _, leaf = key.rpartition(".")
+        node = OmegaConf.select(cfg, parent, throw_on_resolution_failure=False) if parent else cfg
+        known = [str(k) for k in node.keys()] if isinstance(node, DictConfig) else []
+        close = difflib.get_close_matches(leaf, known, n=1)
+        where = f"{parent}." if parent else ""
+        hint = f"did you mean {where}{close[0]}?" if close else f"{parent or 'the config'} has {', '.join(known)}"
+        print(f"fdi train: {key}: no such key; {hint} (+{key}=... adds a new one)", file=sys.stderr)
+        sys.exit(2)
+
+
 @hydra.main(version_base="1.3", config_path=str(CONF), config_name="train")
 def main(cfg: DictConfig) -> float:
     from fdi import pipeline, progress  # after Hydra has parsed the command line: --help stays fast
@@ -191,5 +222,6 @@ def run(argv: Sequence[str]) -> None:
               file=sys.stderr)
         sys.exit(2)
     check_group_choices(argv)
+    check_keys(argv)
     sys.argv[1:] = list(argv)
     main()
