@@ -23,7 +23,7 @@ from functools import partial
 
 import numpy as np
 import torch
-from bench_monitor import physics_detector, puma_runs, puma_sized
+from monitor import physics_detector, puma_runs, puma_sized  # the sibling script scripts/benchmarks/monitor.py
 
 from fdi.detect.detector import Detector
 from fdi.testing.synthetic import synthetic_recording
