@@ -12,8 +12,8 @@ Folding, done once from the trained modules:
 
 A sample then costs five matrix-vector products and two element-wise ops. The batched form runs
 them as torch ops (`pattern_scores`), which the export traces (`fdi.detect.export`); the
-one-sample form of the eager `Monitor` runs them in numpy (a numpy call on these small vectors
-costs ~1 µs, an eager torch op ~2-3 µs), each bias the weight of a constant 1 ending its input
+one-sample form of the eager `Monitor` runs them in numpy (a numpy call on such small vectors
+costs less than an eager torch op; docs/benchmarks.md), each bias the weight of a constant 1 ending its input
 buffer so that a layer is one product. All use the same constants; they differ only by the
 rounding of other kernels and summation orders (scores within ~3e-14 of each other on the
 synthetic detectors of the tests), never by the arithmetic.

@@ -17,17 +17,12 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from fdi.robots.layout import ARMATURE, COULOMB, MASS, POSITION, ROTATION, STATIC, STRIBECK, VISCOUS, WIDTH
 from fdi.robots.model import Description
 from fdi.validation import finite_number, integer
 
-# Column offsets of the per-joint constants in `Model.joints` (read by the kernels)
-ROTATION, POSITION, MASS, ARMATURE, VISCOUS, COULOMB, STATIC, STRIBECK = 0, 9, 12, 25, 26, 27, 29, 31
-# E_tree (9, row-major), r_tree (3), m, h (3), I about the origin (9), armature, viscous, Coulomb (2),
-# static friction (2, the breakaway levels [q̇ > 0, q̇ < 0]), Stribeck velocity
-WIDTH = 32
-
 _kernels = None  # the module once imported; False when numba cannot be imported
-ROWS_PER_THREAD = 128  # below this a thread's share does not pay for the hand-off (~0.1 ms)
+ROWS_PER_THREAD = 128  # below this a thread's share does not pay for the hand-off
 _pool: tuple[ThreadPoolExecutor, int] | None = None  # the pool and its number of threads
 
 
@@ -107,7 +102,7 @@ def call(kernel, model: Model, rows: list[np.ndarray], *extra):
 
 class SingleDynamics:
     """The dynamics of one state at a time: float64 numpy (dof,) in, new numpy arrays out, through the
-    compiled kernels (a few µs per call, where the batched torch path pays ~1 ms of op dispatch).
+    compiled kernels (far cheaper per call than the batched torch path's op dispatch).
 
     Made by `Robot.single()`: a snapshot of the robot's parameters at that time (detached, float64).
     Friction τ_f(q̇) = viscous·q̇ + Coulomb, by the sign law of `Robot.friction` (coulomb_velocity = 0)

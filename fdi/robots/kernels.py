@@ -1,11 +1,12 @@
 """Compiled float64 dynamics, one state after another: RNEA, CRBA, Cholesky, Cᵀ(q, q̇)q̇, RK4 (numba).
 
-Why (scripts/benchmarks/dynamics.py): torch pays a few µs per op, so one state through the batched torch
-path (`dynamics.py`, ~260 ops) takes ~1 ms, and at large batches its ops are limited by the values
-they write per sample. The same algorithms as scalar loops, compiled, take a few µs for one state,
-and a loop over a batch of states beats the batched ops at every batch size in float64. numba
-compiles them on first use and keeps the machine code on disk (`cache=True`, in __pycache__ or
-numba's user cache), so the compile cost is paid once per machine. The torch path stays the
+Why (scripts/benchmarks/dynamics.py, docs/benchmarks.md): torch pays a fixed cost per op, so one
+state through the batched torch path (`dynamics.py`, ~260 ops) is dominated by dispatch, and at
+large batches its ops are limited by the values they write per sample. The same algorithms as
+scalar loops, compiled, are far cheaper for one state, and a loop over a batch of states beats the
+batched ops at every batch size in float64. numba compiles them on first use and keeps the machine
+code on disk (`cache=True`, in FDI_CACHE_DIR/numba, see `compiled.kernels`), so the compile cost is
+paid once per copy of the sources. The torch path stays the
 differentiable source of truth; these run only where no gradient is needed (see `compiled.py`).
 
 A model is three arrays (`compiled.pack`): `ints` (2, n) parents and prismatic flags, `joints`
@@ -22,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fdi.robots.compiled import ARMATURE, COULOMB, MASS, POSITION, ROTATION, STATIC, STRIBECK, VISCOUS, WIDTH
+from fdi.robots.layout import ARMATURE, COULOMB, MASS, POSITION, ROTATION, STATIC, STRIBECK, VISCOUS, WIDTH
 
 jit = njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy")
 

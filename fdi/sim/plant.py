@@ -42,7 +42,7 @@ import numpy as np
 import torch
 
 from fdi.robots import Robot
-from fdi.robots.compiled import ARMATURE, COULOMB, MASS, STATIC, STRIBECK, VISCOUS
+from fdi.robots.layout import ARMATURE, COULOMB, MASS, STATIC, STRIBECK, VISCOUS
 from fdi.robots.dynamics import solve_spd
 from fdi.sim.faults import Fault, Schedule
 from fdi.validation import as_tensor, check_finite, check_trailing_shape, finite_number, integer
