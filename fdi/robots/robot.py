@@ -179,7 +179,7 @@ class Robot:
         return [x.expand(*lead, self.dof) for x in tensors], lead
 
     def compiled_constants(self) -> np.ndarray | None:
-        """A copy of the compiled kernels' per-joint constants (dof, compiled.WIDTH) of the current
+        """A copy of the compiled kernels' per-joint constants (dof, layout.WIDTH) of the current
         parameters, for per-run variants of them (`compiled_rk4`'s `constants`); None when the torch
         path must run."""
         model = self._compiled_model()
