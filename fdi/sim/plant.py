@@ -198,20 +198,25 @@ class Plant:
 
     def friction(self, qd: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         """The friction torque of joints sliding at velocities qd (B, n), or (R, n) of the runs `rows`:
-        viscous plus (smoothed) Coulomb, or with stiction its sliding branch (the Stribeck curve; 0
-        at rest, where the stick test of the RK4 step decides)."""
+        viscous plus (smoothed) Coulomb, or with stiction its sliding branch (the sign law plus the
+        Stribeck excess; 0 at rest, where the stick test of the RK4 step decides)."""
         if self._smooth:
             return self.robot.viscous * qd + self.coulomb(qd)
         if not self.discontinuous:
             return self.robot.friction(qd)
+        return self.robot.friction(qd) + self._stribeck_excess(qd, rows)
+
+    def _stribeck_excess(self, qd: torch.Tensor, rows: torch.Tensor | None) -> torch.Tensor:
+        """What the stick-slip law's sliding friction adds to the sign law near rest:
+        (static − 1)·Coulomb·exp(−(q̇/v_s)²) on the side of q̇ (exactly 0 for the sign law)."""
         static, stribeck = (x if x.dim() == 1 or rows is None else x[rows] for x in self._static)
         coulomb = torch.where(qd > 0, self.robot.coulomb[:, 0], self.robot.coulomb[:, 1])
-        level = coulomb + (static - 1) * coulomb * torch.exp(-(qd / stribeck) ** 2)
-        return self.robot.viscous * qd + torch.where(qd == 0, 0.0, level)
+        return torch.where(qd == 0, 0.0, (static - 1) * coulomb * torch.exp(-(qd / stribeck) ** 2))
 
     def acceleration(self, q: torch.Tensor, qd: torch.Tensor, tau: torch.Tensor,
                      locked: torch.Tensor | None = None) -> torch.Tensor:
-        """q̈ (B, n) for applied joint torques tau; `locked` (B, n) bool holds joints rigid."""
+        """q̈ (B, n) for applied joint torques tau; `locked` (B, n) bool holds joints rigid; with
+        stiction the sliding branch of the law (`friction`)."""
         if self.mismatch is not None:
             M, bias = self._mismatched(q, qd)
             rhs = tau - bias
@@ -223,6 +228,8 @@ class Plant:
             return solve_spd(M.permute(1, 2, 0), rhs.T).T
         if self._smooth:
             tau = tau - self.coulomb(qd)
+        elif self.discontinuous:
+            tau = tau - self._stribeck_excess(qd, None)
         return self._dynamics.forward_dynamics(q, qd, tau, locked=locked)
 
     def _mismatched(self, q: torch.Tensor, qd: torch.Tensor,

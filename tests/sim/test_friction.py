@@ -156,3 +156,18 @@ def test_stick_slip_matches_the_event_located_solution(substeps, tol):
     assert np.abs(got[:, 1] - want[:, 1]).max() < 100 * tol
     assert np.count_nonzero(np.diff(np.sign(got[:, 1][got[:, 1] != 0]))) <= np.count_nonzero(
         np.diff(np.sign(want[:, 1][want[:, 1] != 0])))
+
+
+def test_the_sliding_acceleration_includes_the_stribeck_excess():
+    """Plant.acceleration of a sliding state with stiction: the same q̈ with and without a unit
+    friction mismatch (the mismatched path adds `Plant.friction` to its bias), and not the sign law's."""
+    robot = load("puma560", friction=True)
+    q = robot.poses["qn"][None]
+    qd = torch.tensor([[0.004, -0.01, 0.02, 0.5, -0.003, 0.0]], dtype=torch.float64)
+    tau = robot.gravity(q)
+    plain = sim.Plant(robot, coulomb_velocity=0, stick_slip=LAW).acceleration(q, qd, tau)
+    unit = sim.Mismatch(friction=torch.ones(1, 6, dtype=torch.float64))
+    mismatched = sim.Plant(robot, coulomb_velocity=0, mismatch=unit, stick_slip=LAW).acceleration(q, qd, tau)
+    torch.testing.assert_close(plain, mismatched, rtol=1e-12, atol=1e-12)
+    sign_law = sim.Plant(robot, coulomb_velocity=0).acceleration(q, qd, tau)
+    assert (plain - sign_law).abs().max() > 1e-3
