@@ -21,27 +21,13 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
+from detection import train  # the sibling study's runner: a finished run directory is read, not run again
+
 ROOT = Path(__file__).resolve().parents[2]
 LAW_KEYS = ("friction_law", "static_friction", "stribeck_velocity")
-
-
-def train(directory: Path, robot: str, band: str, seed: int) -> bool:
-    """Run the preset into `directory` unless it finished; False if it failed."""
-    if (directory / "metrics.json").exists():
-        return True
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    with open(directory.parent / f"{directory.name}.log", "w") as log:
-        done = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), f"experiment=robust_{robot}",
-                               f"residual.friction_band.mode={band}", f"seed={seed}", "threads=1",
-                               f"hydra.run.dir={directory}"], stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
-    if done.returncode != 0:
-        print(f"FAILED (exit {done.returncode}): {directory} (log beside it)", file=sys.stderr)
-    return done.returncode == 0
 
 
 def evaluate(directory: Path, law: str) -> dict:
@@ -83,7 +69,9 @@ def main() -> None:
     for robot in args.robots:
         for band in args.bands:
             dirs = [args.out / f"{robot}-{band}" / f"seed{s}" for s in args.seeds]
-            dirs = [d for d, s in zip(dirs, args.seeds) if train(d, robot, band, s)]
+            dirs = [d for d, s in zip(dirs, args.seeds)
+                    if train(d, [f"experiment=robust_{robot}", f"residual.friction_band.mode={band}", f"seed={s}",
+                                 "threads=1"]) is not None]
             for law in args.laws:
                 ms = [evaluate(d, law) for d in dirs]
                 delays = [m["delay_median_samples"] for m in ms if m["delay_median_samples"] is not None]
