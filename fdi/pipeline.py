@@ -404,12 +404,13 @@ def evaluate(detector: Detector, classifier: RBFClassifier, test: Runs) -> tuple
 def split_metrics(detector: Detector, runs: Runs) -> dict:
     """`fdi.evaluate.metrics.operation_metrics` of the detector on a split's runs, counting the faults
     that change the motion by more than three times the velocity noise (`Runs.noise_relative_change`;
-    the counts with any change, `MOTION_CHANGE`, beside them), with the runs' length and the
+    the counts with any change, `MOTION_CHANGE`, beside them; delays also from where the fault
+    has changed the motion by that much), with the runs' length and the
     generator's fault-free residual rms per joint (before any fault's onset)."""
     detection = detector.detect(runs.q, runs.qd, runs.tau)
     alarms, threshold = detection.held_alarms(), runs.noise_relative_change()
     metrics = operation_metrics(alarms, runs.labels, runs.dt, n_catalogue=runs.n_catalogue, scores=detection.scores,
-                                changed=runs.changes_motion(threshold)).as_dict()
+                                changed=runs.changes_motion(threshold), evident=runs.evident_labels(threshold)).as_dict()
     any_change = operation_metrics(alarms, runs.labels, runs.dt, n_catalogue=runs.n_catalogue,
                                    changed=runs.changes_motion()).as_dict()
     residual = detector.residual.residuals(runs.q, runs.qd, runs.tau)

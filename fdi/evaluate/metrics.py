@@ -124,13 +124,15 @@ class OperationMetrics:
     unknown_detected: int
     unknown_detection_rate: float | None
     auc: float | None
+    delay_from_evidence_median_samples: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
 def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, n_catalogue: int,
-                      scores: torch.Tensor | None = None, changed: torch.Tensor | None = None) -> OperationMetrics:
+                      scores: torch.Tensor | None = None, changed: torch.Tensor | None = None,
+                      evident: torch.Tensor | None = None) -> OperationMetrics:
     """Metrics of long runs from alarms and labels, both `(R, T)` integer tensors.
 
     Labels 1..n_catalogue are faults of the detector's catalogue, larger ones faults outside it
@@ -138,7 +140,8 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     (e.g. an "unknown fault" declaration). dt: sample period (s). scores: `(R, T)` or `(R, T, K)`
     fault scores per pattern (the largest of the K outputs is the fault score; NaN not assessed).
     changed: `(R,)` bool, the faulty runs whose fault changes the motion at all
-    (`fdi.sim.Runs.changes_motion()`); default all faulty runs. Definitions:
+    (`fdi.sim.Runs.changes_motion()`); default all faulty runs. evident: `(R, T)` labels that begin
+    where each fault has changed the motion (`fdi.sim.Runs.evident_labels`). Definitions:
 
     - fault-free time: the intervals before each run's fault onset (all of a fault-free run), × dt;
       false_alarm_events: declaration onsets (see `run_metrics`) in it; per hour of it;
@@ -146,7 +149,10 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     - catalogue_runs: runs of a catalogue class whose fault changes the motion; missed_any: those
       with no declaration of any fault while it acts (a wrong class is a misisolation, not a miss).
     - delay: from the fault's first active sample to its first correct declaration, catalogue runs;
-      median and p95 linearly interpolated (numpy's default percentile).
+      median and p95 linearly interpolated (numpy's default percentile). With `evident`, the median
+      of the same declarations from the first evident sample instead (negative when declared before
+      the motion changed): how much of the delay the detector takes, and how much the fault's
+      wait before it shows.
     - isolation: the first declaration of a catalogue class while the fault acts (an unknown-fault
       declaration before it neither isolates nor misisolates); isolation_accuracy[k − 1]: catalogue
       runs of class k where it is k, over the catalogue runs of class k (None without any);
@@ -195,6 +201,14 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     correct = active & (alarms == labels)
     delays = torch.tensor([float(t[correct[r]][0] - onset[r]) for r in range(R) if catalogue[r] and correct[r].any()],
                           dtype=torch.float64)
+    from_evidence = None
+    if evident is not None:
+        if evident.shape != labels.shape:
+            raise ValueError(f"evident: expected shape {tuple(labels.shape)} as the labels, got {tuple(evident.shape)}")
+        shows = evident != 0
+        late = [float(t[correct[r]][0] - t[shows[r]][0]) for r in range(R)
+                if catalogue[r] and correct[r].any() and shows[r].any()]
+        from_evidence = float(torch.quantile(torch.tensor(late, dtype=torch.float64), 0.5)) if late else None
     isolating = active & (alarms >= 1) & (alarms <= n_catalogue)
     first = torch.where(isolating, t, T).min(1).values
     first_class = alarms.gather(1, first.clamp_max(T - 1)[:, None])[:, 0] if T else true_class
@@ -238,7 +252,8 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
         misisolated_rate=share(misisolated, int(catalogue.sum())), first_right=first_right,
         first_right_rate=share(first_right, int(catalogue.sum())), isolation_accuracy=isolation,
         unknown_runs=int(unknown.sum()), unknown_detected=int((unknown & declared).sum()),
-        unknown_detection_rate=share(int((unknown & declared).sum()), int(unknown.sum())), auc=auc)
+        unknown_detection_rate=share(int((unknown & declared).sum()), int(unknown.sum())), auc=auc,
+        delay_from_evidence_median_samples=from_evidence)
 
 
 def roc_auc(negatives: torch.Tensor, positives: torch.Tensor) -> float:

@@ -6,7 +6,8 @@ again with every test plant friction law: `tanh` (the models' own smooth law), `
 `stick_slip` and `mixed` (the preset's: sign or stick-slip drawn per trajectory). Prints, per
 case and law, the means over the seeds of the false-alarm runs, the missed and right-first
 catalogue faults and the detected faults outside the catalogue (over the faults that change the
-motion by more than 3 × the velocity noise), and the median delay.
+motion by more than 3 × the velocity noise), and the median delay from the fault's onset and from
+where it has changed the motion by that much.
 
     python scripts/studies/friction.py --out outputs/friction_study [--seeds 1 2 3 4 5]
         [--robots puma560 twolink] [--bands scale none deadzone] [--laws tanh sign stick_slip mixed]
@@ -54,6 +55,11 @@ def share(metrics: list[dict], count: str, total: str) -> str:
     return f"{statistics.mean(values):.1f}" if values else "–"
 
 
+def mean(metrics: list[dict], key: str) -> str:
+    values = [m[key] for m in metrics if m[key] is not None]
+    return f"{statistics.mean(values):.1f}" if values else "–"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "friction_study")
@@ -65,8 +71,9 @@ def main() -> None:
 
     print(f"seeds {args.seeds}: means over the seeds that finished (n); % of runs for false alarms, of the "
           "catalogue faults that change the motion for missed and right first, of the faults outside it for unknown\n")
-    print("| robot | band | test plant law | n | FA % runs | missed % | right first % | unknown % | delay median |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| robot | band | test plant law | n | FA % runs | missed % | right first % | unknown % | delay median "
+          "| from evidence |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for robot in args.robots:
         for band in args.bands:
             dirs = [args.out / f"{robot}-{band}" / f"seed{s}" for s in args.seeds]
@@ -75,11 +82,11 @@ def main() -> None:
                                  "threads=1"]) is not None]
             for law in args.laws:
                 ms = [evaluate(d, law) for d in dirs]
-                delays = [m["delay_median_samples"] for m in ms if m["delay_median_samples"] is not None]
                 print(f"| {robot} | {band} | {law} | {len(ms)} | {share(ms, 'false_alarm_runs', 'runs')} | "
                       f"{share(ms, 'missed_any', 'catalogue_runs')} | {share(ms, 'first_right', 'catalogue_runs')} | "
                       f"{share(ms, 'unknown_detected', 'unknown_runs')} | "
-                      f"{statistics.mean(delays) if delays else '–'} |", flush=True)
+                      f"{mean(ms, 'delay_median_samples')} | {mean(ms, 'delay_from_evidence_median_samples')} |",
+                      flush=True)
 
 
 if __name__ == "__main__":

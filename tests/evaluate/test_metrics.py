@@ -107,6 +107,18 @@ def test_operation_metrics_hand_computed():
     assert (m.first_right, m.first_right_rate) == (2, 2 / 4)  # runs 2 and 5; run 3 first declared class 2
 
 
+def test_delay_from_evidence_counts_from_where_the_fault_shows():
+    labels = runs("0011111111", "0001111111", "0000022222", "0111111111")
+    alarms = runs("0000001111", "0000111111", "0000000222", "0000000000")
+    evident = runs("0000011111", "0000011111", "0000022222", "0000001111")  # run 1 declared before it shows
+    m = operation_metrics(alarms, labels, 0.01, n_catalogue=2, evident=evident)
+    assert m.delay_median_samples == pytest.approx(np.median([4, 1, 2]))  # from the onsets 2, 3, 5
+    assert m.delay_from_evidence_median_samples == pytest.approx(np.median([1, -1, 2]))  # run 3 missed: none
+    assert operation_metrics(alarms, labels, 0.01, n_catalogue=2).delay_from_evidence_median_samples is None
+    with pytest.raises(ValueError, match="evident: expected shape"):
+        operation_metrics(alarms, labels, 0.01, n_catalogue=2, evident=evident[:, 1:])
+
+
 def test_an_unknown_declaration_before_the_right_class_is_not_a_misisolation():
     m = operation_metrics(runs("00911", "00999"), runs("00111", "00111"), 0.01, n_catalogue=1)
     assert (m.missed_any, m.misisolated, m.isolation_accuracy) == (0, 0, [0.5])

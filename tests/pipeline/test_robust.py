@@ -39,8 +39,9 @@ def test_validation_and_test_splits_are_evaluated_and_labelled(robust):
     detector = Detector.load(run_dir / "detector.pt")
     test = make_split(cfg["robot"], "scenario_test", seed=cfg["seed"], cache_dir=f"{cfg['cache_dir']}/sim")
     d = detector.detect(test.q, test.qd, test.tau)
-    expected = operation_metrics(d.held_alarms(), test.labels, test.dt, n_catalogue=test.n_catalogue,
-                                 scores=d.scores, changed=test.changes_motion()).as_dict()
+    shows = test.noise_relative_change()  # a fault counts, and its evidence begins, above 3 σ of the velocity noise
+    expected = operation_metrics(d.held_alarms(), test.labels, test.dt, n_catalogue=test.n_catalogue, scores=d.scores,
+                                 changed=test.changes_motion(shows), evident=test.evident_labels(shows)).as_dict()
     assert expected.items() <= metrics["scenario_test"].items()
 
 
