@@ -49,6 +49,8 @@ def test_train_composes_the_repository_configs_from_another_directory(tmp_path):
     assert not (tmp_path / "outputs").exists()
     helped = fdi("train", "--help", cwd=tmp_path)
     assert helped.returncode == 0 and helped.stdout.startswith("fdi train: train and evaluate")
+    assert "  rbf=fs|grr|lrr|som\n" in helped.stdout and "  +robot=puma560|twolink|urdf\n" in helped.stdout
+    assert "_base" not in helped.stdout and "_robust" not in helped.stdout  # shared configs are not choices
     wrong = fdi("train", "+robot=twolink", "rbf=kmeans", cwd=tmp_path)
     assert wrong.returncode == 2 and wrong.stderr == "fdi train: rbf=kmeans: no such option; choose from fs, grr, lrr, som\n"
 

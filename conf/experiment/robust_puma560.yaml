@@ -1,9 +1,9 @@
 # @package _global_
-# The Puma 560 detector for ordinary operation (conf/experiment/robust.yaml, docs/DETECTION.md).
+# The Puma 560 detector for ordinary operation (conf/experiment/_robust.yaml, docs/DETECTION.md).
 #   python scripts/train.py experiment=robust_puma560
 defaults:
   - /robot: puma560
-  - robust
+  - _robust
 
 run_name: robust_puma560   # outputs/runs/robust_puma560/<time>/
 

@@ -1,9 +1,9 @@
 # @package _global_
-# The two-link arm detector for ordinary operation (conf/experiment/robust.yaml, docs/DETECTION.md).
+# The two-link arm detector for ordinary operation (conf/experiment/_robust.yaml, docs/DETECTION.md).
 #   python scripts/train.py experiment=robust_twolink
 defaults:
   - /robot: twolink
-  - robust
+  - _robust
 
 run_name: robust_twolink   # outputs/runs/robust_twolink/<time>/
 

@@ -17,9 +17,3 @@ callbacks:
 output_subdir: null
 job:
   chdir: false
-# `fdi train --help`
-help:
-  app_name: fdi train
-  header: |-
-    fdi train: train and evaluate the FDI detector on a simulated arm (also python scripts/train.py).
-    Arguments are Hydra overrides, e.g. +robot=puma560 rbf=som; -m sweeps (docs/sweeps.md).

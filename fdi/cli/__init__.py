@@ -12,7 +12,7 @@ from collections.abc import Sequence
 COMMANDS = {
     "train": "train and evaluate a detector on a simulated arm (the Hydra app: fdi train +robot=puma560 rbf=som)",
     "detect": "run a saved detector on a recording (.npz, .csv, ROS bag): report, figure, diagnostics bag",
-    "export": "write a saved detector's monitor as a TorchScript program, loadable without fdi",
+    "export": "write a saved detector's monitor step as an ONNX program, run by onnxruntime without fdi",
     "identify": "identify a robot's nominal model from a fault-free recording",
     "summarize": "rebuild the summary of sweep directories from their jobs' files",
 }

@@ -111,6 +111,33 @@ def leave_run_dir(run_dir: Path, *, remove: bool) -> None:
 CONF = Path(__file__).resolve().parents[2] / "conf"  # the repository's conf/, beside the fdi package
 
 
+CHOICES = {  # the config groups a user picks from; a robot brings its own data, mlp, detector and rbf/radii
+    "+robot": "the arm (urdf: with robot.urdf=PATH)",
+    "experiment": "a whole preset (docs/REPRODUCTION.md, docs/DETECTION.md)",
+    "residual": "the residual generator (docs/DETECTION.md)",
+    "rbf": "how the RBFN's centres are chosen (docs/rbf.md)",
+    "hparams_search": "an Optuna search over the radii and the SOM's schedules, with -m (docs/sweeps.md)",
+    "trainer": "the Lightning trainer's settings",
+}
+
+
+def options(group: str) -> list[str]:
+    """The options of a config group: its conf/<group>/*.yaml but the shared ones (named _*)."""
+    return sorted(path.stem for path in (CONF / group).glob("*.yaml") if not path.stem.startswith("_"))
+
+
+def help_text() -> str:
+    """`fdi train --help`: the options of each group a user picks from, and where the keys are."""
+    rows = [f"  {group}={'|'.join(options(group.lstrip('+')))}\n      {text}" for group, text in CHOICES.items()]
+    return "\n".join([
+        "fdi train: train and evaluate the FDI detector on a simulated arm (also python scripts/train.py).",
+        "Arguments are Hydra overrides; -m sweeps (docs/sweeps.md).", "",
+        "  fdi train +robot=puma560 rbf=som            the paper's detector",
+        "  fdi train experiment=robust_puma560         the detector for ordinary operation", "",
+        "Choices (group=option):", *rows, "",
+        "Override any key of the composed config (foo.bar=value); `fdi train OVERRIDES --cfg job` prints it."])
+
+
 def check_group_choices(args: Sequence[str]) -> None:
     """Exit 2 with the choices for a config group option that does not exist (`residual=kalman`):
     Hydra's own message for it is a traceback-like error with exit code 1."""
@@ -118,7 +145,7 @@ def check_group_choices(args: Sequence[str]) -> None:
         match = re.fullmatch(r"[+~]{0,2}([A-Za-z_]+)=([\w,.-]+)", arg)
         if not match or not (CONF / match[1]).is_dir():
             continue
-        choices = sorted(path.stem for path in (CONF / match[1]).glob("*.yaml") if not path.stem.startswith("_"))
+        choices = options(match[1])
         for choice in match[2].split(","):
             if choice not in choices and choice != "null":
                 print(f"fdi train: {match[1]}={choice}: no such option; choose from {', '.join(choices)}",
@@ -253,6 +280,9 @@ def run(argv: Sequence[str]) -> None:
         print(f"fdi train: no configs at {CONF}; install fdi editable from its repository (pip install -e .)",
               file=sys.stderr)
         sys.exit(2)
+    if "--help" in argv or "-h" in argv:
+        print(help_text())
+        sys.exit(0)
     check_group_choices(argv)
     check_keys(argv)
     sys.argv[1:] = list(argv)
