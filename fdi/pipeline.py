@@ -104,6 +104,9 @@ def check_config(cfg: Mapping) -> None:
     if detector.get("residual_gate") is not None:
         with config_errors():
             finite_number("detector.residual_gate", detector["residual_gate"], above=0)
+    if detector.get("unknown_consecutive") is not None:
+        with config_errors():
+            integer("detector.unknown_consecutive", detector["unknown_consecutive"], at_least=1)
     check_evaluation(cfg)
 
 
@@ -429,7 +432,8 @@ def calibrated(detector: Detector, runs: Runs, options: Mapping) -> tuple[Detect
     novelty = detection.novelty.masked_fill(faulty, math.nan)
     scores = evident_scores(detection.scores, detection.novelty, detector.residual_gate).masked_fill(faulty, math.nan)
     result = calibrate(scores, novelty, detector.n_consecutive, false_alarm_rate=options["false_alarm_rate"],
-                       floor=detector.threshold, unknown_margin=options.get("unknown_margin"))
+                       floor=detector.threshold, unknown_margin=options.get("unknown_margin"),
+                       unknown_consecutive=detector.unknown_consecutive)
     if not result.met:
         log.warning("calibration: the fault-free validation runs sustain scores of %.3g: no threshold below 1 "
                     "keeps %.3g of them free of false alarms", result.score_level, result.false_alarm_rate)
@@ -461,7 +465,8 @@ def run(cfg: Mapping, run_dir: str | os.PathLike) -> dict:
     spec = DetectorSpec(robot=cfg["robot"]["name"], dof=test.q.shape[-1], joints=generator.joints, dt=test.dt,
                         faults=test.fault_names[1:], n_consecutive=cfg["detector"]["n_consecutive"],
                         threshold=cfg["detector"]["threshold"], joint_names=test.joint_names,
-                        residual_gate=cfg["detector"].get("residual_gate"))
+                        residual_gate=cfg["detector"].get("residual_gate"),
+                        unknown_consecutive=cfg["detector"].get("unknown_consecutive"))
     detector = Detector(generator, classifier.rbfn, scale, spec, config=cfg)
     validation = (cfg.get("evaluation") or {}).get("validation")
     calibration = None

@@ -12,3 +12,5 @@ calibration:       # thresholds from the validation split's fault-free runs (fdi
   unknown_margin: null    # the unknown-fault rule (a large residual the RBFN does not recognise is
                           # declared unknown_joint<j>): margin × those runs' largest sustained
                           # |residual input|; null: no such rule
+unknown_consecutive: null  # patterns the unknown-fault rule waits (null: n_consecutive); more gives the
+                           # RBFN that long to name a catalogue fault first

@@ -105,7 +105,7 @@ def analyse(detector: Detector, recording: Recording, dt_rtol: float) -> tuple[d
                      "joint_names": detector.joint_names, "dt": detector.dt, "faults": detector.faults,
                      "n_consecutive": detector.n_consecutive, "threshold": detector.threshold,
                      "unknown_threshold": detector.unknown_threshold, "residual_gate": detector.residual_gate,
-                     "alarm_names": detector.alarm_names},
+                     "unknown_consecutive": detector.unknown_consecutive, "alarm_names": detector.alarm_names},
         "recording": {"path": recording.source, "format": recording.format, "runs": len(recording.runs),
                       "joint_names": recording.joint_names, "start_ns": recording.start_ns},
         "runs": [run_report(run.name, d, run.t, detector.dt) for run, d in zip(recording.runs, detections)],

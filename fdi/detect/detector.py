@@ -184,7 +184,8 @@ class Detector(nn.Module):
         residual gate, the novelty `(..., T, n)` of `detect`): 0 = none, k = `alarm_names[k − 1]`
         declared, −1 where a score row is not finite (not assessed; the run lengths skip it)."""
         return decide(scores, self.n_consecutive, self.threshold, valid=torch.isfinite(scores).all(-1),
-                      novelty=novelty, unknown_threshold=self.unknown_threshold, residual_gate=self.residual_gate)
+                      novelty=novelty, unknown_threshold=self.unknown_threshold, residual_gate=self.residual_gate,
+                      unknown_consecutive=self.unknown_consecutive)
 
     @property
     def alarm_names(self) -> list[str]:

@@ -18,7 +18,7 @@ the head and rule of `detect` on a batch of one pattern (`pattern_scores`, and `
 Metadata (`metadata_props`, every value JSON): `fdi.format`, `fdi.version`, `fdi.reset_state`,
 `fdi.residual`, the spec's fields (`fdi.robot`, `fdi.dof`, `fdi.joints`, `fdi.joint_names`,
 `fdi.dt`, `fdi.faults`, `fdi.n_consecutive`, `fdi.threshold`, `fdi.unknown_threshold`,
-`fdi.residual_gate`), `fdi.alarm_names` and `fdi.not_assessed`.
+`fdi.residual_gate`, `fdi.unknown_consecutive`), `fdi.alarm_names` and `fdi.not_assessed`.
 """
 
 from __future__ import annotations
@@ -54,7 +54,8 @@ class ExportedStep(nn.Module):
         self.fm = detector.residual.feature_map(detector.feature_scale)
         self.head = fold_rbfn(self.fm, detector.rbfn)
         self.generator = generator_step(detector.residual)
-        self.faults, self.n_consecutive = len(spec.faults), spec.n_consecutive
+        self.faults, self.n_consecutive, self.unknown_consecutive = len(spec.faults), spec.n_consecutive, \
+            spec.unknown_consecutive
         # float64 0-d tensors, so that the exporter keeps them in float64 (fdi.robots.traced)
         self.threshold, self.unknown_threshold, self.residual_gate = (
             None if x is None else float64(x) for x in (spec.threshold, spec.unknown_threshold, spec.residual_gate))
@@ -75,7 +76,7 @@ class ExportedStep(nn.Module):
         if self.unknown_threshold is not None:
             joints = torch.where(assessed, step_run_lengths(runs[None, K:], novelty, self.unknown_threshold)[0],
                                  runs[K:])
-            unknown = choose_alarm(joints[None], novelty, self.n_consecutive)[0]
+            unknown = choose_alarm(joints[None], novelty, self.unknown_consecutive)[0]
             code = torch.where((code == 0) & (unknown > 0), unknown + K, code)
             outputs = torch.cat([outputs, joints])
         code = torch.where(started, torch.where(assessed, code, NOT_ASSESSED), 0)

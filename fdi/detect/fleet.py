@@ -154,6 +154,7 @@ class Fleet:
         self.dof, self.faults, self.alarm_names = spec.dof, tuple(spec.faults), tuple(spec.alarm_names)
         self.n_consecutive, self.threshold = spec.n_consecutive, spec.threshold
         self.unknown_threshold, self.residual_gate = spec.unknown_threshold, spec.residual_gate
+        self.unknown_consecutive = spec.unknown_consecutive
         self._needs_novelty = self.unknown_threshold is not None or self.residual_gate is not None
         # copies: the folded constants may be views of the modules' tensors, which later training changes
         generator = copy.deepcopy(detector.residual).eval()
@@ -250,7 +251,7 @@ class Fleet:
         if self.unknown_threshold is not None:
             unknown = step_run_lengths(s.run_lengths[:, K:], novelty, self.unknown_threshold)
             runs = torch.cat([runs, unknown], -1)
-            novel = choose_alarm(unknown, novelty, N)
+            novel = choose_alarm(unknown, novelty, self.unknown_consecutive)
             alarms = torch.where((alarms == 0) & (novel > 0), novel + K, alarms)
         s.run_lengths = torch.where(assessed.unsqueeze(-1), runs, s.run_lengths)
         return alarms

@@ -160,6 +160,7 @@ class MLPStepProgram:
     def __init__(self, fm: FeatureMap, hidden: HiddenLayers, head: FoldedRBFN, spec: DetectorSpec) -> None:
         n, H = len(fm.joints), fm.M.shape[1] - 4 * len(fm.joints)
         self.dof, self.n_consecutive, self.threshold = spec.dof, spec.n_consecutive, spec.threshold
+        self.unknown_consecutive = spec.unknown_consecutive
         self.robot, self.joints, self.activation = spec.robot, list(fm.joints), hidden.activation
         K = head.offset.shape[0]
         d = H + 4 * n
@@ -206,7 +207,7 @@ class MLPStepProgram:
             if all(map(math.isfinite, scores)):
                 novelty = novelty_into(*self.numpy_novelty, self.numpy_rows[c]) if self.needs_novelty else []
                 return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                     novelty, self.unknown_threshold, self.residual_gate)
+                                     novelty, self.unknown_threshold, self.residual_gate, self.unknown_consecutive)
         state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)
@@ -226,6 +227,7 @@ class ResidualStepProgram:
         self.stream = stream
         self.dof, self.joints, self.robot = spec.dof, list(spec.joints), spec.robot
         self.n_consecutive, self.threshold = spec.n_consecutive, spec.threshold
+        self.unknown_consecutive = spec.unknown_consecutive
         n, K = len(self.joints), head.offset.shape[0]
         self.v = np.ones(2 * n + 1)  # [residual, θ̇, 1]
         self.residual, self.qd_now = self.v[:n], self.v[n:2 * n]
@@ -255,7 +257,7 @@ class ResidualStepProgram:
         if all(map(math.isfinite, scores)):  # a NaN residual (pattern not assessable) gives NaN scores
             novelty = novelty_into(*self.novelty_map, self.v) if self.needs_novelty else []
             return step_decision(scores, self.run_lengths, self.n_consecutive, self.threshold,
-                                 novelty, self.unknown_threshold, self.residual_gate)
+                                 novelty, self.unknown_threshold, self.residual_gate, self.unknown_consecutive)
         self.state[self.UNASSESSED] += 1
         self.scores.fill_(math.nan)
         self.novelty.fill_(math.nan)

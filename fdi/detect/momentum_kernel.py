@@ -19,7 +19,7 @@ from fdi.detect.momentum_layout import (BAND, BAND_VELOCITY, CAUCHY, CENTERS, DE
                                         F_OBSERVER, F_REST, F_SAMPLE, F_SCORES, F_SETTINGS, F_TERMS, F_V, F_WEIGHTS,
                                         F_WORLD, F_Z, I_MONITORED, I_RUNS, I_STATE, I_TREE, K, N, NEEDS_NOVELTY,
                                         NO_BAND, N_CONSECUTIVE, PREVIOUS_OK, RESIDUAL_GATE, SAMPLES, STARTED, STATE,
-                                        THRESHOLD, UNASSESSED, UNKNOWN, UNKNOWN_THRESHOLD)
+                                        THRESHOLD, UNASSESSED, UNKNOWN, UNKNOWN_CONSECUTIVE, UNKNOWN_THRESHOLD)
 from fdi.detect.rule import NOT_ASSESSED
 from fdi.robots import kernels
 from fdi.robots.kernels import jit, state_momentum_terms
@@ -139,7 +139,7 @@ def _build(kernels_digest: int):
         threshold = settings[THRESHOLD] if evident else np.inf
         alarm = _outputs(scores, runs, 0, i[N_CONSECUTIVE], threshold)
         if i[UNKNOWN]:
-            unknown = _outputs(novelty, runs, outputs, i[N_CONSECUTIVE], settings[UNKNOWN_THRESHOLD])
+            unknown = _outputs(novelty, runs, outputs, i[UNKNOWN_CONSECUTIVE], settings[UNKNOWN_THRESHOLD])
             if alarm == 0 and unknown > 0:
                 alarm = outputs + unknown
         return alarm

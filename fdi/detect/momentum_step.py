@@ -22,7 +22,7 @@ from fdi.detect.momentum_layout import (BAND, CAUCHY, CENTERS, DEADZONE, DOF, F_
                                         F_JOINTS, F_MOTION, F_NOVELTY, F_NOVELTY_MAP, F_OBSERVER, F_REST, F_SAMPLE,
                                         F_SCORES, F_SETTINGS, F_TERMS, F_V, F_WEIGHTS, F_WORLD, F_Z, HEADER,
                                         I_MONITORED, I_RUNS, I_STATE, I_TREE, K, N, N_CONSECUTIVE, NEEDS_NOVELTY,
-                                        NO_BAND, SCALE, STATE, UNKNOWN)
+                                        NO_BAND, SCALE, STATE, UNKNOWN, UNKNOWN_CONSECUTIVE)
 from fdi.detect.folded import FoldedRBFN, rule_state
 from fdi.detect.rule import NOT_ASSESSED
 from fdi.detect.spec import DetectorSpec
@@ -69,7 +69,8 @@ class MomentumStepProgram:
         band = observer.friction_band
         packed = Packed()
         header = packed.ints[0]
-        header[[DOF, N, K, CENTERS, N_CONSECUTIVE]] = dof, n, outputs, m, spec.n_consecutive
+        header[[DOF, N, K, CENTERS, N_CONSECUTIVE, UNKNOWN_CONSECUTIVE]] = (dof, n, outputs, m, spec.n_consecutive,
+                                                                          spec.unknown_consecutive)
         mode = NO_BAND if band is None else {"deadzone": DEADZONE, "scale": SCALE}[band.mode]
         unknown = math.isfinite(unknown_threshold)
         header[[CAUCHY, BAND, UNKNOWN, NEEDS_NOVELTY]] = head.cauchy, mode, unknown, needs_novelty

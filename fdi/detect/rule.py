@@ -9,9 +9,11 @@ lets metrics tell a declaration's onset from its continuation.
 
 Unknown faults: with an `unknown_threshold`, each monitored joint also has a novelty value per
 pattern (its residual input's magnitude, `|residual / feature_scale|`). While no catalogue output
-is declared, joint i whose novelty has stayed above the unknown threshold for N patterns is
-declared an unknown fault at that joint, code `n_faults + 1 + i` (largest novelty first), so that
-an RBFN whose outputs are near zero away from its training data cannot hide a large residual.
+is declared, joint i whose novelty has stayed above the unknown threshold for M patterns
+(`unknown_consecutive`, N unless given) is declared an unknown fault at that joint, code
+`n_faults + 1 + i` (largest novelty first), so that an RBFN whose outputs are near zero away from
+its training data cannot hide a large residual. An M above N gives the RBFN that long to name a
+catalogue fault first.
 
 Residual evidence: with a `residual_gate`, a catalogue output counts as above the threshold only
 at patterns where some monitored joint's novelty reaches the gate (`evident_scores`): a fault must
@@ -73,15 +75,18 @@ def _step_outputs(values: list[float], run_lengths: list[int], first: int, n_con
 
 
 def step_decision(scores: list[float], run_lengths: list[int], n_consecutive: int, threshold: float,
-                  novelty: list[float], unknown_threshold: float, residual_gate: float = 0.0) -> int:
+                  novelty: list[float], unknown_threshold: float, residual_gate: float = 0.0,
+                  unknown_consecutive: int | None = None) -> int:
     """`decide` for one assessed sample on Python numbers, updating `run_lengths` (the K outputs',
     then, with the unknown-fault rule, the monitored joints') in place; returns the alarm code.
-    `novelty` is read by the unknown-fault rule (`unknown_threshold` < inf) and the residual gate
-    (`residual_gate` > 0), and may be empty when both are off."""
+    `novelty` is read by the unknown-fault rule (`unknown_threshold` < inf, after
+    `unknown_consecutive` patterns, default N) and the residual gate (`residual_gate` > 0), and may
+    be empty when both are off."""
     evident = residual_gate <= 0.0 or _reaches(novelty, residual_gate)
     alarm = _step_outputs(scores, run_lengths, 0, n_consecutive, threshold if evident else math.inf)
     if unknown_threshold < math.inf:
-        unknown = _step_outputs(novelty, run_lengths, len(scores), n_consecutive, unknown_threshold)
+        unknown = _step_outputs(novelty, run_lengths, len(scores), unknown_consecutive or n_consecutive,
+                                unknown_threshold)
         if alarm == 0 and unknown > 0:
             alarm = len(scores) + unknown
     return alarm
@@ -128,14 +133,15 @@ def run_lengths(above: torch.Tensor, valid: torch.Tensor | None = None) -> torch
 
 def decide(scores: torch.Tensor, n_consecutive: int, threshold: float = 0.5,
            valid: torch.Tensor | None = None, novelty: torch.Tensor | None = None,
-           unknown_threshold: float | None = None, residual_gate: float | None = None) -> torch.Tensor:
+           unknown_threshold: float | None = None, residual_gate: float | None = None,
+           unknown_consecutive: int | None = None) -> torch.Tensor:
     """Alarms `(..., T)` int64 from classifier outputs `(..., T, K)` under the N-consecutive rule.
 
     `valid` `(..., T)` bool marks the assessed patterns; the others get `NOT_ASSESSED` and leave the
     run lengths unchanged. Without it every pattern counts (a NaN output resets its run).
     `novelty` `(..., T, n)` and `unknown_threshold`: the unknown-fault rule (module docstring),
-    codes K + 1 .. K + n; `residual_gate` (with `novelty`): the residual evidence the catalogue
-    outputs need.
+    codes K + 1 .. K + n, after `unknown_consecutive` patterns (default N); `residual_gate` (with
+    `novelty`): the residual evidence the catalogue outputs need.
     """
     check_rule(n_consecutive, threshold)
     check_trailing_shape("scores", scores, (None, None))
@@ -146,6 +152,7 @@ def decide(scores: torch.Tensor, n_consecutive: int, threshold: float = 0.5,
                           n_consecutive)
     if unknown_threshold is not None:
         _check_novelty(scores, novelty, "an unknown_threshold")
-        unknown = choose_alarm(run_lengths(novelty > unknown_threshold, valid), novelty, n_consecutive)
+        unknown = choose_alarm(run_lengths(novelty > unknown_threshold, valid), novelty,
+                               unknown_consecutive or n_consecutive)
         alarms = torch.where((alarms == 0) & (unknown > 0), unknown + scores.shape[-1], alarms)
     return alarms if valid is None else torch.where(valid, alarms, NOT_ASSESSED)

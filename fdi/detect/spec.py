@@ -9,7 +9,8 @@ from fdi.detect.rule import check_rule
 from fdi.checks import finite_number, integer
 
 FIELDS = ("robot", "dof", "joints", "joint_names", "dt", "faults", "n_consecutive", "threshold",
-          "unknown_threshold", "residual_gate")
+          "unknown_threshold", "residual_gate", "unknown_consecutive")
+DEFAULTED = ("unknown_consecutive",)  # absent from a file written before it: N
 
 
 @dataclass(frozen=True)
@@ -19,9 +20,10 @@ class DetectorSpec:
     dt: sample period (s); faults: names of the classifier's outputs; n_consecutive, threshold:
     the rule (a fault is declared after N consecutive outputs above the threshold);
     unknown_threshold: None, or the residual input magnitude (feature units, |residual /
-    feature_scale|) above which N consecutive patterns declare an unknown fault at that joint
-    (`fdi.detect.rule`), named `unknown_names`; residual_gate: None, or the residual input
-    magnitude (same units) that some monitored joint must reach for the catalogue outputs to count."""
+    feature_scale|) above which `unknown_consecutive` consecutive patterns (None: N) declare an
+    unknown fault at that joint (`fdi.detect.rule`), named `unknown_names`; residual_gate: None, or
+    the residual input magnitude (same units) that some monitored joint must reach for the catalogue
+    outputs to count."""
 
     robot: str
     dof: int
@@ -33,6 +35,7 @@ class DetectorSpec:
     joint_names: tuple[str, ...] | None = None
     unknown_threshold: float | None = None
     residual_gate: float | None = None
+    unknown_consecutive: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, str) or not self.robot:
@@ -49,6 +52,8 @@ class DetectorSpec:
             raise ValueError(f"Detector: fault names must be distinct non-empty strings, got {list(self.faults)}")
         check_rule(self.n_consecutive, self.threshold)
         set_(self, "threshold", float(self.threshold))
+        set_(self, "unknown_consecutive", self.n_consecutive if self.unknown_consecutive is None else
+             integer("Detector: unknown_consecutive", self.unknown_consecutive, at_least=1))
         if self.unknown_threshold is not None:
             set_(self, "unknown_threshold", finite_number("Detector: unknown_threshold", self.unknown_threshold,
                                                           above=0.0))
@@ -81,5 +86,5 @@ class DetectorSpec:
     @classmethod
     def from_dict(cls, data: dict) -> "DetectorSpec":
         """The spec of `to_dict`'s dictionary; KeyError naming a missing field."""
-        return cls(**{name: data[name] for name in FIELDS})
+        return cls(**{name: data.get(name) if name in DEFAULTED else data[name] for name in FIELDS})
 

@@ -7,10 +7,10 @@ above θ for N consecutive assessed patterns, that is if θ is below the run's *
 max over outputs k and windows w of N patterns of min over w of output k. Over R runs,
 the threshold that lets at most ⌊rate·R⌋ of them alarm is therefore their sustained levels' value
 of rank ⌊rate·R⌋ + 1 from the top (the rule is strict: a run whose level equals θ does not alarm).
-The unknown-fault threshold is the same statistic of the novelty (|residual inputs|) over the runs
-the decision threshold leaves alarm-free, with what remains of the ⌊rate·R⌋ (so that the two rules
-together stay within it), times a margin, so that a model mismatch or noise a little larger than
-the validation runs' is not taken for a fault.
+The unknown-fault threshold is the same statistic of the novelty (|residual inputs|), over the
+rule's M consecutive patterns, over the runs the decision threshold leaves alarm-free, with what
+remains of the ⌊rate·R⌋ (so that the two rules together stay within it), times a margin, so that
+a model mismatch or noise a little larger than the validation runs' is not taken for a fault.
 """
 
 from __future__ import annotations
@@ -76,12 +76,12 @@ def check_calibration(false_alarm_rate: float, unknown_margin: float | None) -> 
 
 
 def calibrate(scores: torch.Tensor, novelty: torch.Tensor, n_consecutive: int, *, false_alarm_rate: float,
-              floor: float, unknown_margin: float | None) -> Calibration:
+              floor: float, unknown_margin: float | None, unknown_consecutive: int | None = None) -> Calibration:
     """Thresholds from the scores `(R, T, K)` and novelty `(R, T, n)` of R runs, NaN where not
     fault-free (not assessed, or a fault acts): the
     decision threshold is the allowed sustained level of the scores, but at least `floor`; the
     unknown threshold (if `unknown_margin` is given) `unknown_margin` × the allowed sustained level
-    of the novelty."""
+    of the novelty over `unknown_consecutive` patterns (default `n_consecutive`)."""
     if scores.dim() != 3 or not len(scores):
         raise ValueError(f"calibration needs fault-free runs: scores of shape (runs, patterns, outputs), "
                          f"got {tuple(scores.shape)}")
@@ -95,7 +95,8 @@ def calibrate(scores: torch.Tensor, novelty: torch.Tensor, n_consecutive: int, *
         quiet = score_levels <= threshold  # the runs the decision threshold leaves alarm-free
         # an unmet target (more loud runs than allowed) leaves the unknown rule no alarm to spend;
         # with no quiet run at all, its threshold comes from every run
-        novelty_level = allowed_level(sustained_levels(novelty[quiet] if quiet.any() else novelty, n_consecutive),
+        novelty_level = allowed_level(sustained_levels(novelty[quiet] if quiet.any() else novelty,
+                                                       unknown_consecutive or n_consecutive),
                                       max(0, allowed - int((~quiet).sum())))
         unknown = margin * novelty_level if novelty_level > 0 else None
     return Calibration(threshold=threshold, unknown_threshold=unknown, score_level=level,

@@ -237,6 +237,12 @@ def test_save_load_round_trip_gives_identical_outputs(detector, recording, tmp_p
                        detector.features(recording["q"], recording["qd"], recording["tau"]))
 
 
+def test_a_file_without_the_unknown_rules_wait_waits_n(detector):
+    data = detector.to_dict()
+    data["spec"] = {k: v for k, v in data["spec"].items() if k != "unknown_consecutive"}  # as written before it
+    assert Detector.from_dict(data).unknown_consecutive == detector.n_consecutive
+
+
 def test_load_refuses_missing_corrupt_and_foreign_files(detector, tmp_path):
     with pytest.raises(FileNotFoundError, match="detector file not found"):
         Detector.load(tmp_path / "none.pt")

@@ -59,7 +59,8 @@ def rule_variant(detector: Detector, rule: str, q, qd, tau) -> Detector:
     plain = detector.detect(q, qd, tau)
     if rule == "unknown_rule":
         return Detector(detector.residual, detector.rbfn, detector.feature_scale,
-                        replace(detector.spec, unknown_threshold=threshold_between(plain.novelty, 0.3, 0.6)))
+                        replace(detector.spec, unknown_threshold=threshold_between(plain.novelty, 0.3, 0.6),
+                                unknown_consecutive=detector.n_consecutive + 2))
     if rule == "residual_gate":
         gate = threshold_between(plain.novelty.amax(-1)[plain.scores.amax(-1) > detector.threshold], 0.1, 0.5)
         return Detector(detector.residual, detector.rbfn, detector.feature_scale,

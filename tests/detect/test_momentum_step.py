@@ -81,7 +81,8 @@ def test_one_monitored_joint_gaussian_units_band_scale_gate_and_unknown_rule(run
                  faults=list(runs.fault_names[1:]), n_consecutive=2)
     novelty = d.detect(runs.q, runs.qd, runs.tau).novelty
     d = Detector(generator, rbfn, scale, replace(d.spec, residual_gate=threshold_between(novelty, 0.2, 0.5),
-                                                 unknown_threshold=threshold_between(novelty, 0.6, 0.8)))
+                                                 unknown_threshold=threshold_between(novelty, 0.6, 0.8),
+                                                 unknown_consecutive=4))  # the unknown rule waits longer than N
     q, qd, tau = with_nonfinite(runs)
     q[0, 33, 0] = math.nan  # an unmonitored joint: the observer's dynamics read it
     alarms = assert_steps_as_detect(d, q, qd, tau)

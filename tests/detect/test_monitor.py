@@ -60,11 +60,16 @@ def assert_monitor_and_export_decide_as(d, batch, recording, tmp_path, path):
 
 
 @pytest.mark.parametrize("path", PATHS)
-def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detector, recording, path, tmp_path):
+@pytest.mark.parametrize("wait", [None, 6], ids=["N", "longer_wait"])
+def test_monitor_and_export_agree_with_detect_under_the_unknown_fault_rule(detector, recording, path, wait, tmp_path):
     novelty = detector.detect(recording["q"], recording["qd"], recording["tau"]).novelty
-    d = Detector(detector.residual, detector.rbfn, detector.feature_scale,
-                 replace(detector.spec, unknown_threshold=threshold_between(novelty, 0.3, 0.6)))
+    spec = replace(detector.spec, unknown_threshold=threshold_between(novelty, 0.3, 0.6))
+    d = Detector(detector.residual, detector.rbfn, detector.feature_scale, replace(spec, unknown_consecutive=wait))
     batch = d.detect(recording["q"], recording["qd"], recording["tau"])
+    if wait is not None:  # the longer wait changes decisions, and the file keeps it
+        plain = Detector(detector.residual, detector.rbfn, detector.feature_scale, spec)
+        assert batch.alarms.tolist() != plain.detect(recording["q"], recording["qd"], recording["tau"]).alarms.tolist()
+        assert Detector.load(d.save(tmp_path / "detector.pt")).unknown_consecutive == wait
     assert_clear_of_threshold(batch.scores, d.threshold)
     assert_clear_of_threshold(batch.novelty, d.unknown_threshold)
     assert bool((batch.alarms > len(d.faults)).any())  # the rule fires somewhere

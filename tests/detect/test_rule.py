@@ -103,6 +103,17 @@ def test_unknown_fault_rule_declares_the_joint_with_the_largest_residual():
         decide(scores, 3, novelty=novelty[:5], unknown_threshold=2.0)
 
 
+def test_unknown_fault_rule_waits_its_own_run_length():
+    scores = scores_from("......11111")
+    novelty = torch.tensor([[0.5, 0.2]] * 2 + [[3.0, 5.0]] * 4 + [[0.1, 4.0]] * 5, dtype=torch.float64)
+    # joint 1 above 2 from pattern 2: declared after 4 patterns, at 5, not at 4 as with N = 3
+    assert decide(scores, 3, novelty=novelty, unknown_threshold=2.0, unknown_consecutive=4).tolist() == \
+        [0, 0, 0, 0, 0, 4, 4, 4, 1, 1, 1]
+    # waiting past the catalogue's declaration (pattern 8), the rule declares nothing
+    assert decide(scores, 3, novelty=novelty, unknown_threshold=2.0, unknown_consecutive=9).tolist() == \
+        [0] * 8 + [1] * 3
+
+
 def test_step_decision_with_novelty_is_the_batched_rule():
     g = torch.Generator().manual_seed(3)
     scores = torch.rand(300, 2, generator=g, dtype=torch.float64) * 0.7
@@ -112,6 +123,11 @@ def test_step_decision_with_novelty_is_the_batched_rule():
     runs = [0] * 5
     stepped = [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist(), 1.5) for t in range(300)]
     assert stepped == batched.tolist()
+    waiting = decide(scores, 2, novelty=novelty, unknown_threshold=1.5, unknown_consecutive=4)
+    assert waiting.tolist() != batched.tolist()
+    runs = [0] * 5
+    assert [step_decision(scores[t].tolist(), runs, 2, 0.5, novelty[t].tolist(), 1.5, 0.0, 4)
+            for t in range(300)] == waiting.tolist()
 
 
 def test_residual_gate_holds_the_catalogue_outputs_until_the_residual_shows():

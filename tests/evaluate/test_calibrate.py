@@ -16,16 +16,18 @@ def test_sustained_level_by_hand():
     assert sustained_levels(v[:, :1], 2).tolist() == [-math.inf]
 
 
+@pytest.mark.parametrize("wait", [None, 6], ids=["unknown_rule_after_N", "after_6"])
 @pytest.mark.parametrize("rate", [0.0, 0.1, 0.25])
-def test_calibrated_thresholds_hold_the_false_alarm_target_and_are_tight(rate):
+def test_calibrated_thresholds_hold_the_false_alarm_target_and_are_tight(rate, wait):
     g = torch.Generator().manual_seed(0)
     scores = torch.rand(40, 100, 3, generator=g, dtype=torch.float64) ** 3
     novelty = torch.rand(40, 100, 2, generator=g, dtype=torch.float64) * 4
-    c = calibrate(scores, novelty, 3, false_alarm_rate=rate, floor=0.05, unknown_margin=1.0)
+    c = calibrate(scores, novelty, 3, false_alarm_rate=rate, floor=0.05, unknown_margin=1.0, unknown_consecutive=wait)
     allowed = int(rate * 40)
 
     def alarmed(threshold, unknown):
-        return int((decide(scores, 3, threshold, novelty=novelty, unknown_threshold=unknown) > 0).any(1).sum())
+        return int((decide(scores, 3, threshold, novelty=novelty, unknown_threshold=unknown,
+                           unknown_consecutive=wait) > 0).any(1).sum())
 
     assert c.met and c.runs == 40 and c.threshold > 0.05
     assert alarmed(c.threshold, c.unknown_threshold) <= allowed
