@@ -27,7 +27,8 @@ acceleration by finite differences of noisy velocities has noise ~σ_q̇/Δt), i
 model class (with the right parameters the error of a noise-free simulation is zero, where the
 finite-difference torque error is not), and it is the residual the model-based residual generator
 computes. Both errors are reported (`Errors`). Optimiser: full-batch L-BFGS with a strong-Wolfe
-line search on the standardised parameters.
+line search on the standardised parameters; where the search steps so far that the model overflows
+(a non-finite parameter or objective), its best finite iterate goes on, with a warning.
 
 Held-out check (`split_held_out`, `compare`): the model is fitted on part of the data and the
 nominal and the fitted models are compared on the rest, in both errors per joint. A fitted model
@@ -302,6 +303,8 @@ class _Parameters:
         mass, com, inertia = log_cholesky_inertia(theta)
         values = {k: self.scales[k] * F.softplus(r) for k, r in zip(self.scales, raw)}
         values["coulomb"] = values["coulomb"] * self.signs
+        if not all(bool(torch.isfinite(v).all()) for v in (mass, com, inertia, *values.values())):
+            raise _Diverged  # a step far enough for e^{2α} to overflow
         return self.nominal.with_parameters(mass=mass, com=com, inertia=inertia, **values)
 
 
@@ -359,21 +362,38 @@ def _fit(nominal: Robot, data: Transitions, dt: float, substeps: int, coulomb_ve
     x = params.x0.clone().requires_grad_(True)
     optimizer = torch.optim.LBFGS([x], lr=1.0, max_iter=iterations, history_size=20, tolerance_grad=1e-10,
                                   tolerance_change=1e-14, line_search_fn="strong_wolfe")
+    with torch.no_grad():
+        first = float(objective(params.x0))
+    best = {"loss": first, "x": params.x0.clone()}  # the search can step where the model overflows
 
     def closure() -> torch.Tensor:
         optimizer.zero_grad()
         loss = objective(x)
         loss.backward()
+        value = float(loss.detach())
+        if math.isfinite(value) and value < best["loss"]:
+            best.update(loss=value, x=x.detach().clone())
         return loss
 
-    with torch.no_grad():
-        first = float(objective(params.x0))
-    optimizer.step(closure)
-    with torch.no_grad():
-        last = float(objective(x))
-        fitted = params.robot(x.detach())
+    try:
+        optimizer.step(closure)
+        with torch.no_grad():
+            last = float(objective(x))
+    except _Diverged:
+        last = math.nan
     steps = optimizer.state[optimizer._params[0]].get("n_iter", 0)
+    final = x.detach()
+    if not math.isfinite(last):
+        log.warning("identification: the L-BFGS search reached non-finite parameters or objective after %d "
+                    "iterations; its best finite iterate (objective %.4g, from %.4g) goes to the held-out check",
+                    steps, best["loss"], first)
+        final, last = best["x"], best["loss"]
+    fitted = params.robot(final)
     return fitted, [first, last], int(steps), params.projected
+
+
+class _Diverged(Exception):
+    """The line search stepped to parameters whose model is not finite (a mass e^{2α} that overflowed)."""
 
 
 # ------------------------------------------------------------------------------- the file

@@ -98,6 +98,23 @@ def test_identification_recovers_the_perturbed_plant(perturbed):
     assert fit.loss[1] < fit.loss[0] / 1000
 
 
+def test_a_search_that_reaches_non_finite_parameters_keeps_its_best_finite_iterate(monkeypatch, caplog):
+    """On some recordings L-BFGS's line search steps to a mass e^{2α} that overflows: the fit goes on
+    from its best finite iterate to the held-out check, with a warning, instead of failing."""
+    import fdi.datasets.identification as identification
+    predict, heaviest = identification.predict_velocity, 1.05 * nominal_and_plant()[0].mass
+
+    def overflowing(plant, *args):  # NaN beyond 1.05 × the nominal masses, as an overflowed model's
+        out = predict(plant, *args)
+        return out * torch.nan if bool((plant.robot.mass > heaviest).any()) else out
+    monkeypatch.setattr(identification, "predict_velocity", overflowing)
+    with caplog.at_level("WARNING", logger="fdi.datasets.identification"):
+        _, _, fit = identified(2, 10, 20)
+    assert "reached non-finite parameters or objective" in caplog.text
+    assert all(bool(torch.isfinite(v).all()) for v in fit.robot.parameters.values())
+    assert np.isfinite(fit.loss).all() and fit.loss[1] <= fit.loss[0]
+
+
 @pytest.fixture(scope="module")
 def short_fit():
     """The plant identified from 2 short runs in a few iterations: a file's round trip needs an
