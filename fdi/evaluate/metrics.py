@@ -186,6 +186,8 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     elif changed.shape != (R,) or changed.dtype != torch.bool:
         raise ValueError(f"changed: expected a ({R},) bool tensor, got {tuple(changed.shape)} {changed.dtype}")
     changed = changed & faulty
+    if evident is not None and evident.shape != labels.shape:
+        raise ValueError(f"evident: expected shape {tuple(labels.shape)} as the labels, got {tuple(evident.shape)}")
     active = labels != 0
     t = torch.arange(T)
     onset = torch.where(active.any(1), active.int().argmax(1), T)
@@ -198,17 +200,13 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
     catalogue = changed & (true_class <= n_catalogue)
     unknown = changed & (true_class > n_catalogue)
     declared = (active & (alarms != 0)).any(1)
-    correct = active & (alarms == labels)
-    delays = torch.tensor([float(t[correct[r]][0] - onset[r]) for r in range(R) if catalogue[r] and correct[r].any()],
-                          dtype=torch.float64)
+    right = torch.where(active & (alarms == labels), t, T).min(1).values  # the first correct declaration
+    named = catalogue & (right < T)
+    delays = (right - onset)[named].double()
     from_evidence = None
     if evident is not None:
-        if evident.shape != labels.shape:
-            raise ValueError(f"evident: expected shape {tuple(labels.shape)} as the labels, got {tuple(evident.shape)}")
-        shows = evident != 0
-        late = [float(t[correct[r]][0] - t[shows[r]][0]) for r in range(R)
-                if catalogue[r] and correct[r].any() and shows[r].any()]
-        from_evidence = float(torch.quantile(torch.tensor(late, dtype=torch.float64), 0.5)) if late else None
+        shows = torch.where(evident != 0, t, T).min(1).values
+        from_evidence = quantile((right - shows)[named & (shows < T)].double(), 0.5)
     isolating = active & (alarms >= 1) & (alarms <= n_catalogue)
     first = torch.where(isolating, t, T).min(1).values
     first_class = alarms.gather(1, first.clamp_max(T - 1)[:, None])[:, 0] if T else true_class
@@ -233,13 +231,10 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
         negatives, positives = score[fault_free & assessed], score[active & changed[:, None] & assessed]
         auc = roc_auc(negatives, positives) if len(negatives) and len(positives) else None
 
-    def quantile(q: float) -> float | None:
-        return float(torch.quantile(delays, q)) if len(delays) else None
-
     def share(count: int, total: int) -> float | None:
         return count / total if total else None
 
-    median, p95 = quantile(0.5), quantile(0.95)
+    median, p95 = quantile(delays, 0.5), quantile(delays, 0.95)
     missed = int((catalogue & ~declared).sum())
     return OperationMetrics(
         runs=R, false_alarm_runs=false_alarm_runs, false_alarm_rate=share(false_alarm_runs, R),
@@ -254,6 +249,11 @@ def operation_metrics(alarms: torch.Tensor, labels: torch.Tensor, dt: float, *, 
         unknown_runs=int(unknown.sum()), unknown_detected=int((unknown & declared).sum()),
         unknown_detection_rate=share(int((unknown & declared).sum()), int(unknown.sum())), auc=auc,
         delay_from_evidence_median_samples=from_evidence)
+
+
+def quantile(x: torch.Tensor, q: float) -> float | None:
+    """The q-quantile of x (linearly interpolated, numpy's default); None for an empty x."""
+    return float(torch.quantile(x, q)) if len(x) else None
 
 
 def roc_auc(negatives: torch.Tensor, positives: torch.Tensor) -> float:
