@@ -146,14 +146,21 @@ class Runs:
         for faults that begin where they change nothing for a while (a joint at rest held by
         friction, locked at rest). Runs without a twin in this object keep `labels`."""
         labels = self.labels.clone()
-        free = (self.fault_class == 0).nonzero().flatten().tolist()
-        for b in (self.fault_class > 0).nonzero().flatten().tolist():
-            twin = next((f for f in free if torch.equal(self.start[f], self.start[b]) and
-                         torch.equal(self.goal[f], self.goal[b]) and bool(self.delay[f] == self.delay[b])), None)
-            if twin is not None:
+        for b, twin in enumerate(self.twins().tolist()):
+            if twin >= 0:
                 apart = (self.qd_true[b, 1:] - self.qd_true[twin, 1:]).abs().amax(-1) > threshold
                 labels[b] = torch.where(apart.cummax(0).values, labels[b], 0)
         return labels
+
+    def twins(self) -> torch.Tensor:
+        """(B,) int64: the index of each faulty run's fault-free twin (the first fault-free run of the
+        same start, goal and delay), −1 for fault-free runs and faulty runs without one."""
+        free = (self.fault_class == 0).nonzero().flatten().tolist()
+        twins = torch.full((self.batch,), -1, dtype=torch.int64)
+        for b in (self.fault_class > 0).nonzero().flatten().tolist():
+            twins[b] = next((f for f in free if torch.equal(self.start[f], self.start[b]) and
+                             torch.equal(self.goal[f], self.goal[b]) and bool(self.delay[f] == self.delay[b])), -1)
+        return twins
 
     def __len__(self) -> int:
         return self.batch

@@ -186,6 +186,7 @@ def test_a_fault_that_does_not_change_the_motion_is_marked():
     assert runs.fault_class.tolist() == [0, 4, 2]
     assert runs.fault_effect[0] == 0 and runs.fault_effect[1] < 1e-9 and runs.fault_effect[2] > 0.01
     assert runs.changes_motion().tolist() == [False, False, True]
+    assert runs.twins().tolist() == [-1, 0, 0]
     evident = runs.evident_labels()  # from where the fault shows: never for the wrist, at once for the shoulder
     assert evident[:2].eq(0).all() and runs.labels[1].eq(4).sum() == 10
     assert evident[2].nonzero().flatten().tolist() == list(range(5, 15))
