@@ -1,6 +1,6 @@
-"""What the robust detectors miss, and why: each catalogue fault that changes the motion (by 3 × the
-velocity noise against its fault-free twin) and that the detector never declares, on the run's
-`scenario_test`.
+"""What the robust detectors miss, and why: each catalogue fault (with --outside: each fault outside
+the catalogue) that changes the motion (by 3 × the velocity noise against its fault-free twin) and
+that the detector never declares, on the run's `scenario_test`.
 
 For each miss it prints where the fault began, the faulty joint's true speed there, and:
 - kind: `held` when the faulty joint never moves after the onset (|q̇| below the 3 σ change
@@ -14,7 +14,7 @@ For each miss it prints where the fault began, the faulty joint's true speed the
 - the faulty joint's smallest measured speed over those samples: below the band's velocity, the
   band allows there for friction up to its rest level.
 
-    python scripts/studies/misses.py RUN_DIR [RUN_DIR ...]
+    python scripts/studies/misses.py RUN_DIR [RUN_DIR ...] [--outside]
 
 RUN_DIR: a run of `experiment=robust_<robot>` (e.g. <out>/<robot>-scale/seed<k> of the friction
 study). Reproduces: docs/DETECTION.md, "What the presets miss".
@@ -31,9 +31,10 @@ from pathlib import Path
 import torch
 
 
-def misses(directory: Path) -> list[dict]:
-    """One row per catalogue fault of the run's scenario_test that changes the motion and that its
-    detector never declares (any alarm from the onset on counts as declared, as `missed_any`)."""
+def misses(directory: Path, outside: bool = False) -> list[dict]:
+    """One row per catalogue fault (`outside`: fault outside the catalogue) of the run's
+    scenario_test that changes the motion and that its detector never declares (any alarm from the
+    onset on counts as declared, as `missed_any` and `unknown_detected` count)."""
     from fdi import Detector, datasets
     from fdi.pipeline import cache_root
     for name in ("config.json", "detector.pt"):
@@ -55,7 +56,7 @@ def misses(directory: Path) -> list[dict]:
     rows = []
     for b, twin in enumerate(runs.twins().tolist()):
         fault = runs.faults[b]
-        if fault is None or runs.fault_class[b] > runs.n_catalogue or not runs.changes_motion(shows)[b]:
+        if fault is None or bool(runs.fault_class[b] > runs.n_catalogue) != outside or not runs.changes_motion(shows)[b]:
             continue
         onset = int(runs.onset[b])
         if bool((alarms[b, onset:] != 0).any()) or twin < 0:
@@ -80,13 +81,15 @@ def misses(directory: Path) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--outside", action="store_true", help="the faults outside the catalogue instead")
     args = parser.parse_args()
-    found = [(directory, row) for directory in args.runs for row in misses(directory)]
+    found = [(directory, row) for directory in args.runs for row in misses(directory, args.outside)]
     tally = collections.Counter()
     print("| run dir | run | fault | onset | kind | speed at onset (rad/s) | twin's speed after (rad/s) | signature / floor | speed there (rad/s) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for directory, row in found:
         tally[row["kind"]] += 1
+        tally[row["fault"]] += 1
         tally["below the floor"] += row["signature"] < 1
         tally["late (last third)"] += row["onset"] >= 2 * row["of"] / 3
         tally["above the floor, near rest"] += row["signature"] >= 1 and row["speed_at_peak"] < row["band_velocity"]
