@@ -33,7 +33,7 @@ import fdi
 from fdi import plots, progress, robots
 from fdi.errors import ConfigError, config_errors
 from fdi.files import CONFIG_FILE, METRICS_FILE, read_cache_entry, write_atomic, write_json
-from fdi.data.modules import RBFDataModule
+from fdi.datasets.patterns import RBFDataModule
 from fdi.evaluate.calibrate import Calibration, calibrate, check_calibration
 from fdi.detect.detector import Detector
 from fdi.evaluate.metrics import operation_metrics, run_metrics

@@ -9,6 +9,8 @@
   model fitted to fault-free recordings, with a held-out check (`fdi.datasets.identification`; here
   rather than in `fdi.robots` because its loss integrates `fdi.sim.Plant`).
 - `fdi.datasets.derive`: a URDF arm's config derived from its file.
+- `fdi.datasets.patterns`: the two networks' training patterns cut from `Runs`, as Lightning data
+  modules.
 """
 
 from fdi.datasets.identification import Identification, Transitions, identify, load_parameters, save_parameters

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from fdi import robots
-from fdi.data.modules import MLPDataModule
+from fdi.datasets.patterns import MLPDataModule
 from fdi.residuals.base import DTYPE, pattern_inputs
 from fdi.residuals.mlp_residual import HiddenLayers, fold_features, fold_hidden, run_numpy_layers, with_bias
 from fdi.residuals.mlp_network import ResidualMLP, fit_on_one_thread

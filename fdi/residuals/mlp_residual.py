@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fdi.data.modules import MLPDataModule
+from fdi.datasets.patterns import MLPDataModule
 from fdi.residuals.base import DTYPE, FeatureMap, ResidualGenerator, pattern_inputs
 from fdi.residuals.mlp_network import ResidualMLP, fit_on_one_thread
 from fdi.sim.runs import Runs

@@ -108,7 +108,7 @@ def test_bad_recordings_are_refused_one_message_each(config, simulated, tmp_path
 
 
 def test_the_mlp_needs_two_patterns(config, simulated, tmp_path):
-    from fdi.data.modules import mlp_patterns
+    from fdi.datasets.patterns import mlp_patterns
     mlp = simulated[0]
     runs = recorded(config, "mlp", write_npz(tmp_path / "tiny.npz", mlp[:1]), samples=1)[:1]
     with pytest.raises(ValueError, match=r"recorded: 1 finite pattern\(s\) of 1; the MLP needs at least 2"):

@@ -5,7 +5,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader, RandomSampler, TensorDataset
 
-from fdi.data.modules import Batches, draws_with_replacement
+from fdi.datasets.patterns import Batches, draws_with_replacement
 from fdi.residuals import ResidualMLP
 
 

@@ -146,7 +146,7 @@ def test_dropped_samples_are_nan_at_the_drawn_places():
 
 
 def test_the_networks_patterns_leave_out_the_dropped_samples():
-    from fdi.data.modules import RBFDataModule, mlp_patterns
+    from fdi.datasets.patterns import RBFDataModule, mlp_patterns
     runs = runs_of(sim.Sensors(dropout=0.1), batch=3, samples=100, seed=3)   # run 0 with a lock from sample 20
     lost = runs.q.isnan().any(-1)
     finite = ~(lost[:, :-1] | lost[:, 1:])       # a pattern reads samples t and t+1 (τ of t)
