@@ -1,4 +1,5 @@
-"""The Example 1 and UCI scripts end to end (small, into tmp_path), and the figure writer."""
+"""The Example 1 and UCI scripts end to end (small, into tmp_path), the misses study's bad input,
+and the figure writer."""
 
 import os
 import subprocess
@@ -36,6 +37,14 @@ def test_uci_script_names_the_missing_data(tmp_path):
     done = run("uci_failures.py", "--data", str(tmp_path))
     assert done.returncode == 1
     assert f"{tmp_path} lacks lp1.data, lp2.data" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.slow  # the script in a fresh interpreter
+def test_misses_names_a_directory_that_is_not_a_run(tmp_path):
+    done = run("misses.py", str(tmp_path))
+    assert done.returncode == 1
+    assert f"{tmp_path}: no config.json; expected the directory of a finished training run" in done.stderr
+    assert "Traceback" not in done.stderr and "| run dir |" not in done.stdout
 
 
 def test_a_failing_figure_leaves_no_file(tmp_path):
