@@ -32,10 +32,20 @@ ROOT = Path(__file__).resolve().parents[2]
 LAW_KEYS = ("friction_law", "static_friction", "stribeck_velocity")
 
 
+def scenario_test(cfg: dict):
+    """The `scenario_test` runs of a run's composed config, from the run's simulation cache."""
+    from fdi import datasets
+    from fdi.pipeline import cache_root
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # saturated torques of faulty runs
+        root = cache_root(cfg)
+        return datasets.make_split(cfg["robot"], "scenario_test", seed=cfg["seed"], cache_dir=root and root / "sim")
+
+
 def evaluate(directory: Path, law: str) -> dict:
     """`fdi.pipeline.split_metrics` of the run's detector on its scenario_test with the plant law `law`."""
-    from fdi import Detector, datasets
-    from fdi.pipeline import cache_root, split_metrics
+    from fdi import Detector
+    from fdi.pipeline import split_metrics
     cfg = json.loads((directory / "config.json").read_text())
     plant = cfg["robot"]["data"]["scenario_test"].setdefault("plant", {})
     if law == "tanh":
@@ -43,11 +53,7 @@ def evaluate(directory: Path, law: str) -> dict:
             plant.pop(key, None)
     elif law != "mixed":
         plant["friction_law"] = law
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # saturated torques of faulty runs
-        root = cache_root(cfg)
-        runs = datasets.make_split(cfg["robot"], "scenario_test", seed=cfg["seed"], cache_dir=root and root / "sim")
-    return split_metrics(Detector.load(directory / "detector.pt"), runs)
+    return split_metrics(Detector.load(directory / "detector.pt"), scenario_test(cfg))
 
 
 def share(metrics: list[dict], count: str, total: str) -> str:

@@ -25,26 +25,20 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import warnings
 from pathlib import Path
 
-import torch
+from friction import scenario_test  # the sibling study's: the run's scenario_test from its cache
 
 
 def misses(directory: Path, outside: bool = False) -> list[dict]:
     """One row per catalogue fault (`outside`: fault outside the catalogue) of the run's
     scenario_test that changes the motion and that its detector never declares (any alarm from the
     onset on counts as declared, as `missed_any` and `unknown_detected` count)."""
-    from fdi import Detector, datasets
-    from fdi.pipeline import cache_root
+    from fdi import Detector
     for name in ("config.json", "detector.pt"):
         if not (directory / name).is_file():
             raise SystemExit(f"{directory}: no {name}; expected the directory of a finished training run")
-    cfg = json.loads((directory / "config.json").read_text())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # saturated torques of faulty runs
-        root = cache_root(cfg)
-        runs = datasets.make_split(cfg["robot"], "scenario_test", seed=cfg["seed"], cache_dir=root and root / "sim")
+    runs = scenario_test(json.loads((directory / "config.json").read_text()))
     detector = Detector.load(directory / "detector.pt")
     band = getattr(detector.residual, "friction_band", None)
     if band is None:
@@ -53,19 +47,18 @@ def misses(directory: Path, outside: bool = False) -> list[dict]:
     raw = detector.residual.with_friction_band(None).residuals(runs.q, runs.qd, runs.tau)
     shows, n = runs.noise_relative_change(), detector.spec.n_consecutive
     monitored = list(detector.spec.joints)
-    rows = []
+    changed, onsets, rows = runs.changes_motion(shows), runs.onset.tolist(), []
     for b, twin in enumerate(runs.twins().tolist()):
-        fault = runs.faults[b]
-        if fault is None or bool(runs.fault_class[b] > runs.n_catalogue) != outside or not runs.changes_motion(shows)[b]:
+        fault, onset = runs.faults[b], onsets[b]
+        if fault is None or bool(runs.fault_class[b] > runs.n_catalogue) != outside or not changed[b]:
             continue
-        onset = int(runs.onset[b])
         if bool((alarms[b, onset:] != 0).any()) or twin < 0:
             continue
-        j = fault.joint
+        j, column = fault.joint, monitored.index(fault.joint)
         speed = runs.qd_true[b, onset + 1:, j].abs()
         apart = (runs.qd_true[b, onset + 1:] - runs.qd_true[twin, onset + 1:]).abs().amax(-1) > shows
         evident = int(apart.int().argmax())
-        trace = (raw[b, onset:, monitored.index(j)] - raw[twin, onset:, monitored.index(j)]).abs().nan_to_num()
+        trace = (raw[b, onset:, column] - raw[twin, onset:, column]).abs().nan_to_num()
         windows = trace.unfold(0, n, 1).min(-1).values
         peak = int(windows.argmax())
         measured = runs.qd[b, onset + peak:onset + peak + n + 1, j].abs().nan_to_num()
@@ -73,7 +66,7 @@ def misses(directory: Path, outside: bool = False) -> list[dict]:
                      "speed_at_onset": float(runs.qd_true[b, onset, j].abs()),
                      "kind": "held" if bool((speed < shows).all()) else "moving",
                      "twin_speed": float(runs.qd_true[twin, onset + 1 + evident:, j].abs().max()),
-                     "signature": float(windows[peak]) / band.motion[monitored.index(j)],
+                     "signature": float(windows[peak]) / band.motion[column],
                      "speed_at_peak": float(measured.min()), "band_velocity": band.velocity})
     return rows
 
